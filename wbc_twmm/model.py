@@ -55,7 +55,7 @@ def _origin(x: float = 0.0, z: float = 0.0, rpy: str = "0 0 0") -> str:
 
 def _point_mass(mass: float, z: float) -> str:
     return (
-        f"<inertial>{_origin(z=z)}<mass value=\"{mass:.12g}\"/>"
+        f'<inertial>{_origin(z=z)}<mass value="{mass:.12g}"/>'
         '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>'
     )
 
@@ -122,8 +122,7 @@ def urdf_text(params: RobotParams | None = None) -> str:
         _joint("arm1", "revolute", "body_link", "link1", _origin(z=l0), "0 1 0"),
         _joint("arm2", "revolute", "link1", "link2", _origin(z=l1), "0 1 0"),
         _joint("arm3", "revolute", "link2", "link3", _origin(z=l2), "0 1 0"),
-        '<joint name="tool" type="fixed"><parent link="link3"/><child link="tool_link"/>'
-        f"{_origin(z=l3)}</joint>",
+        f'<joint name="tool" type="fixed"><parent link="link3"/><child link="tool_link"/>{_origin(z=l3)}</joint>',
         '<link name="tool_link"/>',
         "</robot>",
     ]
@@ -191,9 +190,7 @@ class TwmmRobot:
         self._zero = np.zeros(model.nv)
 
     # -- configuration helpers -------------------------------------------------------------------------------
-    def configuration(
-        self, q_body_arm: np.ndarray, x: float = 0.0, z: float = 0.0, wheel: float = 0.0
-    ) -> np.ndarray:
+    def configuration(self, q_body_arm: np.ndarray, x: float = 0.0, z: float = 0.0, wheel: float = 0.0) -> np.ndarray:
         """Full Pinocchio configuration from (θ0..θ3) and the base/wheel coordinates [m, m, rad]."""
         q = pin.neutral(self.model)
         q[self.q_body_arm] = q_body_arm

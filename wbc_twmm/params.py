@@ -155,9 +155,7 @@ class RobotParams:
     masses: tuple[float, float, float, float] = (13.0, 1.06, 0.84, 0.5)
     lengths: tuple[float, float, float, float] = (0.125, 0.2, 0.2, 0.18)
     nominal_arm_pose: tuple[float, float, float] = (0.5, -1.2, 0.3)
-    arm: tuple[ArmActuatorParams, ArmActuatorParams, ArmActuatorParams] = field(
-        default_factory=_default_arm_actuators
-    )
+    arm: tuple[ArmActuatorParams, ArmActuatorParams, ArmActuatorParams] = field(default_factory=_default_arm_actuators)
     wheel_motor: WheelMotorParams = field(default_factory=WheelMotorParams)
     passive_joint: PassiveJointParams = field(default_factory=PassiveJointParams)
     contact: ContactParams = field(default_factory=ContactParams)

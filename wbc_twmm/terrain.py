@@ -97,7 +97,8 @@ class Terrain:
         adjacent segment never both push.
 
         Args:
-            cx, cz: circle centre [m].
+            cx: circle centre x [m].
+            cz: circle centre z [m].
             radius: circle radius [m].
         """
         vx, vz = self._vx, self._vz
