@@ -12,6 +12,7 @@ import bisect
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 
 @dataclass(frozen=True)
@@ -38,8 +39,7 @@ class Plate:
         return self.x_start + self.length
 
 
-@dataclass(frozen=True)
-class ContactPoint:
+class ContactPoint(NamedTuple):
     """A penetrating contact: the closest terrain point, the unit normal toward the wheel centre, the depth."""
 
     x: float
@@ -65,19 +65,8 @@ class Terrain:
             if b.x_start <= a.x_end:
                 raise ValueError(f"plates overlap or touch: {a} and {b}")
         self.plates: tuple[Plate, ...] = tuple(parsed)
-        # The surface polyline, from -inf to +inf (far ends at ±1e6 m).
-        vertices = [(-1.0e6, 0.0)]
-        for p in self.plates:
-            vertices += [(p.x_start, 0.0), (p.x_start, p.thickness), (p.x_end, p.thickness), (p.x_end, 0.0)]
-        vertices.append((1.0e6, 0.0))
-        self._vx = [v[0] for v in vertices]
-        self._vz = [v[1] for v in vertices]
-        # A vertex is a convex corner (the wheel can touch it alone) where the surface turns clockwise.
-        self._convex = [False] * len(vertices)
-        for i in range(1, len(vertices) - 1):
-            ax, az = self._vx[i] - self._vx[i - 1], self._vz[i] - self._vz[i - 1]
-            bx, bz = self._vx[i + 1] - self._vx[i], self._vz[i + 1] - self._vz[i]
-            self._convex[i] = ax * bz - az * bx < 0.0
+        self._starts = [p.x_start for p in parsed]
+        self._spans = [(p.x_start, p.x_end, p.thickness) for p in parsed]
 
     def height(self, x: float) -> float:
         """Surface height at ``x`` [m] (the plate top on a plate, 0 elsewhere; an edge counts as on)."""
@@ -91,50 +80,45 @@ class Terrain:
         return [[p.x_start, p.length, p.thickness] for p in self.plates]
 
     def contacts(self, cx: float, cz: float, radius: float) -> list[ContactPoint]:
-        """Every terrain feature (segment interior or convex corner) that a circle penetrates.
+        """Every surface feature that a circle penetrates: floor, plate tops, plate faces and plate top corners.
 
-        Each feature is counted only where the circle's centre lies in its Voronoi region, so a corner and its
-        adjacent segment never both push.
+        The surface is the polyline floor - left face - top - right face - floor for each plate. A feature counts
+        only where the circle's centre lies in its Voronoi region (a segment's interior strip or a convex
+        corner's wedge), so a corner and its adjacent segment never both push. The concave corners at a plate's
+        foot need no feature of their own: a circle there touches the floor and the face.
 
         Args:
             cx: circle centre x [m].
             cz: circle centre z [m].
             radius: circle radius [m].
         """
-        vx, vz = self._vx, self._vz
-        lo = max(bisect.bisect_left(vx, cx - radius) - 1, 0)
-        hi = min(bisect.bisect_right(vx, cx + radius) + 1, len(vx) - 1)
         found: list[ContactPoint] = []
-        for i in range(lo, hi):  # segment i runs from vertex i to vertex i + 1
-            x0, z0 = vx[i], vz[i]
-            dx, dz = vx[i + 1] - x0, vz[i + 1] - z0
-            length_sq = dx * dx + dz * dz
-            if length_sq == 0.0:
-                continue
-            s = ((cx - x0) * dx + (cz - z0) * dz) / length_sq
-            if 0.0 < s < 1.0:
-                length = math.sqrt(length_sq)
-                # The air lies to the left of the polyline, which runs toward +x: normal = direction turned +90°.
-                self._add(found, x0 + s * dx, z0 + s * dz, cx, cz, radius, -dz / length, dx / length)
-        for i in range(max(lo, 1), min(hi + 1, len(vx) - 1)):
-            if not self._convex[i]:
-                continue
-            ax, az = vx[i] - vx[i - 1], vz[i] - vz[i - 1]
-            before = (cx - vx[i - 1]) * ax + (cz - vz[i - 1]) * az
-            after = (cx - vx[i]) * (vx[i + 1] - vx[i]) + (cz - vz[i]) * (vz[i + 1] - vz[i])
-            dist = math.hypot(cx - vx[i], cz - vz[i])
-            if after <= 0.0 <= before - (ax * ax + az * az) and dist > 0.0:
-                self._add(found, vx[i], vz[i], cx, cz, radius, (cx - vx[i]) / dist, (cz - vz[i]) / dist)
+        spans = self._spans
+        first = max(bisect.bisect_left(self._starts, cx - radius) - 1, 0)
+        last = bisect.bisect_right(self._starts, cx + radius)
+        on_plate = False
+        for a, b, h in spans[first:last]:
+            if a < cx < b:  # above the plate top
+                on_plate = True
+                if h < cz < h + radius:
+                    found.append(ContactPoint(cx, h, 0.0, 1.0, radius - (cz - h)))
+            elif cx <= a and cx > a - radius:  # left of the plate: its left face or top-left corner
+                if cz >= h:
+                    dist = math.hypot(a - cx, cz - h)
+                    if 0.0 < dist < radius:
+                        found.append(ContactPoint(a, h, (cx - a) / dist, (cz - h) / dist, radius - dist))
+                elif cz > 0.0:
+                    found.append(ContactPoint(a, cz, -1.0, 0.0, radius - (a - cx)))
+            elif cx >= b and cx < b + radius:  # right of the plate: its right face or top-right corner
+                if cz >= h:
+                    dist = math.hypot(cx - b, cz - h)
+                    if 0.0 < dist < radius:
+                        found.append(ContactPoint(b, h, (cx - b) / dist, (cz - h) / dist, radius - dist))
+                elif cz > 0.0:
+                    found.append(ContactPoint(b, cz, 1.0, 0.0, radius - (cx - b)))
+        if not on_plate and 0.0 < cz < radius:
+            found.append(ContactPoint(cx, 0.0, 0.0, 1.0, radius - cz))
         return found
-
-    @staticmethod
-    def _add(
-        found: list[ContactPoint], px: float, pz: float, cx: float, cz: float, radius: float, nx: float, nz: float
-    ) -> None:
-        """Record the feature at (px, pz) with outward normal n if the circle penetrates it from the air side."""
-        height = (cx - px) * nx + (cz - pz) * nz  # signed distance of the centre along the normal
-        if 0.0 < height < radius:
-            found.append(ContactPoint(px, pz, nx, nz, radius - height))
 
 
 def flat_floor() -> Terrain:
