@@ -1,0 +1,313 @@
+"""Discrete-time observers for acceleration control (paper Section IV, eq 21-25).
+
+Three observers, each vectorised over joints (the arm: 3; the wheel motor: 1), run once per control period Ts
+with preallocated numpy state, an ``update(...)`` method returning an array and an explicit ``reset(...)``:
+
+- :class:`PseudoDifferentiator`: velocity from sampled angles, g·s/(s+g), discretised with Tustin's rule
+  (bilinear, no pre-warping): v[k] = α·v[k−1] + β·(θ[k] − θ[k−1]), α = (2 − gTs)/(2 + gTs), β = 2g/(2 + gTs).
+  Its gain is exact at low frequency and its frequency response matches g·s/(s+g) within 1% up to g/3 for
+  g·Ts ≤ 1 (the frequency warping of Tustin grows as (ωTs)²/12).
+- :class:`DisturbanceObserver` (DOB, eq 21-23): eq 23 is algebraically τ̂dis = g/(s+g)·(Ktn·I − Mn·s·θ̇).
+  It is discretised as a zero-order-hold-exact first-order low-pass of the disturbance averaged over the last
+  sampling interval,
+
+      d[k] = Ktn·I[k] − Mn·(θ̇[k] − θ̇[k−1]) / Ts,      τ̂[k] = e^(−g·Ts)·τ̂[k−1] + (1 − e^(−g·Ts))·d[k],
+
+  where I[k] is the current that acted over (t[k−1], t[k]] (the measured current, or the previous tick's command
+  under zero-order hold). For a rigid inertia with exact velocity samples, d[k] is exactly the mean of the true
+  disturbance over the interval, so the only dynamics left are the first-order lag g/(s+g).
+- :class:`ReactionTorqueObserver` (RTOB, eq 24-25): the same filter with the known torques removed,
+  d[k] = Ktn·I[k] − Mn·Δθ̇/Ts − mean(τint + F + D·θ̇) (interval means by the trapezoidal rule).
+
+Reaction torque, precisely: for a motor of nominal inertia Mn, torque constant Ktn and viscous friction D, with
+Mn·θ̈ = Ktn·I − τload − D·θ̇, the RTOB estimates τreac = τload − τint − F, low-passed by g/(s+g). On a flexible arm
+joint (rotor − spring − link) τload is the spring torque τs the rotor feels; with τint = 0 the RTOB estimates τs,
+with τint = :func:`interactive_torque` (gravity + Coriolis/centrifugal of the rigid nominal model at the
+measured angles) it estimates the part of τs that the rigid model does not explain: the inertial and vibration
+torque that resonance ratio control (eq 37) feeds back.
+
+Cutoffs are angular frequencies [rad/s] and must lie below the Nyquist frequency π/Ts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from .model import TwmmRobot
+from .params import RobotParams
+
+DEFAULT_PERIOD = 1.0e-3
+"""Control period Ts [s]."""
+DEFAULT_DIFFERENTIATOR_CUTOFF = 1000.0
+"""Pseudo-differentiator cutoff g [rad/s] (g·Ts = 1: within 1% of g·s/(s+g) up to g/3)."""
+DEFAULT_DOB_CUTOFF = 500.0
+"""DOB cutoff g_dis [rad/s]; half the differentiator's, so the chain encoder → DOB settles in 5/g_dis."""
+DEFAULT_RTOB_CUTOFF = 500.0
+"""RTOB cutoff g_reac [rad/s]."""
+
+
+def _period(period: float) -> float:
+    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0.0):
+        raise ValueError(f"period must be a positive number of seconds, got {period!r}")
+    return float(period)
+
+
+def _per_joint(name: str, value: float | np.ndarray, size: int, *, allow_zero: bool = False) -> np.ndarray:
+    array = np.array(value, dtype=float)
+    if array.ndim == 0:
+        array = np.full(size, float(array))
+    if array.shape != (size,):
+        raise ValueError(f"{name} must be a scalar or have shape ({size},), got shape {array.shape}")
+    bad = ~np.isfinite(array) | ((array < 0.0) if allow_zero else (array <= 0.0))
+    if np.any(bad):
+        kind = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{name} must be {kind} and finite, got {value!r}")
+    return array
+
+
+def _cutoff(value: float | np.ndarray, size: int, period: float) -> np.ndarray:
+    cutoff = _per_joint("cutoff", value, size)
+    nyquist = math.pi / period
+    if np.any(cutoff >= nyquist):
+        raise ValueError(f"cutoff {value!r} rad/s must lie below the Nyquist frequency π/period = {nyquist:.6g} rad/s")
+    return cutoff
+
+
+def _size(value: float | np.ndarray) -> int:
+    array = np.asarray(value)
+    if array.ndim > 1:
+        raise ValueError(f"per-joint parameters must be scalars or 1-D arrays, got shape {array.shape}")
+    return 1 if array.ndim == 0 else array.shape[0]
+
+
+class PseudoDifferentiator:
+    """Velocity from sampled angles: g·s/(s+g), Tustin-discretised (see the module docstring).
+
+    Args:
+        cutoff: g [rad/s], scalar or one per joint; below π/period.
+        period: sampling period Ts [s].
+        size: number of joints (used when ``cutoff`` is a scalar).
+
+    Raises:
+        ValueError: non-positive period or cutoff, or a cutoff at or above the Nyquist frequency.
+    """
+
+    def __init__(
+        self, cutoff: float | np.ndarray = DEFAULT_DIFFERENTIATOR_CUTOFF, period: float = DEFAULT_PERIOD, size: int = 1
+    ) -> None:
+        self.period = _period(period)
+        n = _size(cutoff) if np.ndim(cutoff) else int(size)
+        if n < 1:
+            raise ValueError(f"size must be at least 1, got {size!r}")
+        self.cutoff = _cutoff(cutoff, n, self.period)
+        gt = self.cutoff * self.period
+        self._alpha = (2.0 - gt) / (2.0 + gt)
+        self._beta = 2.0 * self.cutoff / (2.0 + gt)
+        self._previous = np.zeros(n)
+        self._velocity = np.zeros(n)
+        self._primed = False
+
+    @property
+    def size(self) -> int:
+        """Number of joints."""
+        return self._velocity.shape[0]
+
+    def reset(self, position: float | np.ndarray | None = None, velocity: float | np.ndarray = 0.0) -> None:
+        """Restart the filter.
+
+        Args:
+            position: the angle at the reset [rad]; ``None``: the next :meth:`update` takes its input as the
+                previous sample (no spurious step).
+            velocity: the velocity estimate to start from [rad/s].
+        """
+        self._velocity[:] = velocity
+        if position is None:
+            self._primed = False
+        else:
+            self._previous[:] = position
+            self._primed = True
+
+    def update(self, position: float | np.ndarray) -> np.ndarray:
+        """Take the angle sample θ[k] [rad] and return the velocity estimate v[k] [rad/s] (a copy)."""
+        position = np.asarray(position, dtype=float)
+        if not self._primed:
+            self._previous[:] = position
+            self._primed = True
+        self._velocity *= self._alpha
+        self._velocity += self._beta * (position - self._previous)
+        self._previous[:] = position
+        return self._velocity.copy()
+
+
+class DisturbanceObserver:
+    """Disturbance observer of eq 21-23: τ̂dis = g/(s+g)·(Ktn·I − Mn·θ̈) [N·m], per joint.
+
+    Discretisation: zero-order-hold-exact low-pass of the interval-mean disturbance (module docstring).
+
+    Args:
+        inertia: nominal inertia Mn [kg·m²], scalar or per joint.
+        torque_constant: nominal torque constant Ktn [N·m/A], scalar or per joint.
+        cutoff: g_dis [rad/s], below π/period.
+        period: sampling period Ts [s].
+
+    Raises:
+        ValueError: a non-positive inertia, torque constant, cutoff or period, or a cutoff above Nyquist.
+    """
+
+    def __init__(
+        self,
+        inertia: float | np.ndarray,
+        torque_constant: float | np.ndarray,
+        cutoff: float | np.ndarray = DEFAULT_DOB_CUTOFF,
+        period: float = DEFAULT_PERIOD,
+    ) -> None:
+        self.period = _period(period)
+        n = max(_size(inertia), _size(torque_constant), _size(cutoff))
+        self.inertia = _per_joint("inertia", inertia, n)
+        self.torque_constant = _per_joint("torque_constant", torque_constant, n)
+        self.cutoff = _cutoff(cutoff, n, self.period)
+        self._decay = np.exp(-self.cutoff * self.period)
+        self._gain = 1.0 - self._decay
+        self._inertia_rate = self.inertia / self.period
+        self._estimate = np.zeros(n)
+        self._velocity = np.zeros(n)
+        self._disturbance = np.zeros(n)
+
+    @property
+    def size(self) -> int:
+        """Number of joints."""
+        return self._estimate.shape[0]
+
+    def reset(self, velocity: float | np.ndarray = 0.0, estimate: float | np.ndarray = 0.0) -> None:
+        """Restart at a known velocity [rad/s] with a given estimate [N·m] (both default to 0)."""
+        self._velocity[:] = velocity
+        self._estimate[:] = estimate
+
+    def _filter(self, current: np.ndarray, velocity: np.ndarray) -> None:
+        # d = Ktn·I − Mn·Δθ̇/Ts, then self._velocity moves to θ̇[k]; the caller subtracts known torques from d.
+        d = self._disturbance
+        np.multiply(self.torque_constant, current, out=d)
+        d -= self._inertia_rate * (velocity - self._velocity)
+        self._velocity[:] = velocity
+
+    def _advance(self) -> np.ndarray:
+        self._estimate *= self._decay
+        self._estimate += self._gain * self._disturbance
+        return self._estimate.copy()
+
+    def update(self, current: float | np.ndarray, velocity: float | np.ndarray) -> np.ndarray:
+        """One control tick: τ̂dis[k] [N·m] from I[k] [A] (acting over the last interval) and θ̇[k] [rad/s]."""
+        self._filter(np.asarray(current, dtype=float), np.asarray(velocity, dtype=float))
+        return self._advance()
+
+    @classmethod
+    def for_arm(
+        cls, params: RobotParams, cutoff: float | np.ndarray = DEFAULT_DOB_CUTOFF, period: float = DEFAULT_PERIOD
+    ) -> DisturbanceObserver:
+        """The DOB of the three arm motors with the nominal rotor inertias and torque constants of ``params``."""
+        return cls(
+            [a.rotor_inertia for a in params.arm], [a.torque_constant for a in params.arm], cutoff=cutoff, period=period
+        )
+
+
+class ReactionTorqueObserver(DisturbanceObserver):
+    """Reaction torque observer of eq 24-25: τ̂reac = g/(s+g)·(Ktn·I − Mn·θ̈ − τint − F − D·θ̇) [N·m].
+
+    See the module docstring for the definition of the reaction torque and the discretisation.
+
+    Args:
+        inertia: nominal inertia Mn [kg·m²].
+        torque_constant: nominal torque constant Ktn [N·m/A].
+        viscous_friction: D [N·m·s/rad], ≥ 0.
+        cutoff: g_reac [rad/s], below π/period.
+        period: sampling period Ts [s].
+    """
+
+    def __init__(
+        self,
+        inertia: float | np.ndarray,
+        torque_constant: float | np.ndarray,
+        viscous_friction: float | np.ndarray = 0.0,
+        cutoff: float | np.ndarray = DEFAULT_RTOB_CUTOFF,
+        period: float = DEFAULT_PERIOD,
+    ) -> None:
+        super().__init__(inertia, torque_constant, cutoff, period)
+        self.viscous_friction = _per_joint("viscous_friction", viscous_friction, self.size, allow_zero=True)
+        self._known = np.zeros(self.size)
+        self._known_previous = np.zeros(self.size)
+        self._known_primed = False
+
+    def reset(self, velocity: float | np.ndarray = 0.0, estimate: float | np.ndarray = 0.0) -> None:
+        """Restart at a known velocity [rad/s] with a given estimate [N·m] (both default to 0)."""
+        super().reset(velocity, estimate)
+        self._known_primed = False
+
+    def update(
+        self,
+        current: float | np.ndarray,
+        velocity: float | np.ndarray,
+        interactive_torque: float | np.ndarray | None = None,
+        friction: float | np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One control tick: τ̂reac[k] [N·m].
+
+        Args:
+            current: I[k], the current that acted over the last interval [A].
+            velocity: θ̇[k] [rad/s].
+            interactive_torque: τint[k] [N·m] (e.g. :func:`interactive_torque`); ``None`` means 0.
+            friction: other known friction F[k] (e.g. Coulomb) [N·m]; ``None`` means 0.
+        """
+        velocity = np.asarray(velocity, dtype=float)
+        known = self._known
+        np.multiply(self.viscous_friction, velocity, out=known)
+        if interactive_torque is not None:
+            known += interactive_torque
+        if friction is not None:
+            known += friction
+        if not self._known_primed:
+            self._known_previous[:] = known
+            self._known_primed = True
+        self._filter(np.asarray(current, dtype=float), velocity)
+        self._disturbance -= 0.5 * (known + self._known_previous)
+        self._known_previous[:] = known
+        return self._advance()
+
+    @classmethod
+    def for_arm(
+        cls, params: RobotParams, cutoff: float | np.ndarray = DEFAULT_RTOB_CUTOFF, period: float = DEFAULT_PERIOD
+    ) -> ReactionTorqueObserver:
+        """The RTOB of the three arm motors with the nominal rotor inertias, torque constants and frictions."""
+        return cls(
+            [a.rotor_inertia for a in params.arm],
+            [a.torque_constant for a in params.arm],
+            [a.viscous_friction for a in params.arm],
+            cutoff=cutoff,
+            period=period,
+        )
+
+
+def interactive_torque(robot: TwmmRobot, q_body_arm: np.ndarray, v_body_arm: np.ndarray) -> np.ndarray:
+    """τint of the arm joints: gravity + Coriolis/centrifugal torques of the rigid nominal model [N·m].
+
+    Evaluated with ``pin.nonLinearEffects`` (RNEA at zero acceleration) at the given angles, with the base and
+    wheel at rest; pass the measured (motor-side) arm angles and rates.
+
+    Args:
+        robot: the nominal model.
+        q_body_arm: (θ0, θ1, θ2, θ3) [rad].
+        v_body_arm: (θ̇0, θ̇1, θ̇2, θ̇3) [rad/s].
+
+    Returns:
+        (τint1, τint2, τint3) [N·m].
+    """
+    q_body_arm = np.asarray(q_body_arm, dtype=float)
+    v_body_arm = np.asarray(v_body_arm, dtype=float)
+    if q_body_arm.shape != (4,) or v_body_arm.shape != (4,):
+        raise ValueError(f"q_body_arm and v_body_arm must have shape (4,), got {q_body_arm.shape}, {v_body_arm.shape}")
+    q = robot.configuration(q_body_arm)
+    v = np.zeros(robot.model.nv)
+    v[robot.v_body_arm] = v_body_arm
+    return pin.nonLinearEffects(robot.model, robot.data, q, v)[robot.v_arm].copy()
