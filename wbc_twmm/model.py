@@ -249,6 +249,30 @@ class TwmmRobot:
         rel = world - self.data.oMi[self.body_id].translation
         return np.array([rel[0], rel[2]])
 
+    def arm_modes(self, q: np.ndarray, stiffness: np.ndarray | None = None) -> np.ndarray:
+        """Natural frequencies of the arm's link side with the motors held and the body clamped [rad/s].
+
+        The eigenvalues of M_aa⁻¹·(K + ∂g_a/∂q_a) (arm rows and columns of the rigid mass matrix, the joint
+        stiffness and the gravity stiffness at pose ``q``), ascending.
+
+        Args:
+            q: (θ0, θ1, θ2, θ3) [rad].
+            stiffness: joint stiffness K_1..K_3 [N·m/rad]; the parameters' by default.
+
+        Raises:
+            ValueError: the pose is gravity-unstable for these springs (a negative squared frequency).
+        """
+        K = np.array([a.stiffness for a in self.params.arm]) if stiffness is None else np.asarray(stiffness, float)
+        full = self.configuration(np.asarray(q, dtype=float))
+        mass = pin.crba(self.model, self.data, full)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        gravity_stiffness = pin.computeGeneralizedGravityDerivatives(self.model, self.data, full)
+        arm = np.ix_(self.v_arm, self.v_arm)
+        squared = np.linalg.eigvals(np.linalg.solve(mass[arm], np.diag(K) + gravity_stiffness[arm])).real
+        if np.any(squared <= 0.0):
+            raise ValueError(f"the arm is statically unstable at q={q} with stiffness {K}")
+        return np.sort(np.sqrt(squared))
+
     # -- virtual double-inverted pendulum (eq 6-7) -----------------------------------------------------------
     def virtual_pendulum(self, q: np.ndarray) -> tuple[float, float]:
         """(l_d [m], θd [rad]): the second pendulum from the body mass to the COG of the arm (eq 6-7).

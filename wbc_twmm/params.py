@@ -99,7 +99,7 @@ class ContactParams:
     Normal force F_n = max(0, k·δ + c·δ̇) for penetration δ > 0; tangential force
     F_t = -μ·F_n·tanh(v_slip / v_s) (regularised Coulomb friction).
 
-    The stiffness gives ~1.2 mm static deflection under the 23.9 kg robot (a hard rubber tyre); v_s = 2 cm/s
+    The stiffness gives ~1.2 mm static deflection under the 23.9 kg robot (a hard rubber tyre); v_s = 1 cm/s
     keeps the friction's effective damping explicit-stable at a 0.1 ms step while the slip needed for the
     traction force stays below 1% of the speed (``tests/test_plant.py``).
     """
@@ -107,7 +107,7 @@ class ContactParams:
     stiffness: float = 2.0e5
     damping: float = 1.3e3
     friction: float = 0.8
-    slip_velocity_scale: float = 0.02
+    slip_velocity_scale: float = 0.01
 
     def __post_init__(self) -> None:
         _require_positive("ContactParams", "stiffness", self.stiffness)
@@ -117,15 +117,17 @@ class ContactParams:
 
 
 def _default_arm_actuators() -> tuple[ArmActuatorParams, ArmActuatorParams, ArmActuatorParams]:
-    # Stiffness: chosen so that, with the motors held and the body clamped, the lowest mode of the arm at the
-    # nominal pose (RobotParams.nominal_arm_pose) is 15 rad/s, the paper's ωa (Kpn = ωa² = 225, Table VI).
-    # Joint k's stiffness is proportional to the inertia it carries, then all are scaled to put the lowest
-    # mode at 15 rad/s (scripts: docs/model.md). Damping gives about 2% modal damping per joint.
-    # Rotor inertia: a 1e-5 kg·m² class dc motor rotor behind a 1:50..1:70 gear.
+    # Stiffness: with the motors held and the body clamped, the lowest mode of the link-side arm at the nominal
+    # pose is 15.0 rad/s, the paper's ωa (Kpn = ωa² = 225, Table VI); TwmmRobot.arm_modes computes it (gravity
+    # stiffness included) and tests/test_plant.py rings the arm on the plant to check it. Joint k's stiffness is
+    # proportional to the link-side inertia M_kk it carries (0.254, 0.106, 0.016 kg·m² at the nominal pose), all
+    # scaled together to put the lowest mode at 15 rad/s, then rounded. Damping: 2% of critical per joint,
+    # c_k = 0.04·sqrt(K_k·M_kk). Rotor inertia: a ~1e-5 kg·m² dc motor rotor behind a 1:50..1:70 gear, which
+    # puts each motor-side resonance sqrt(K/J_m) at 22-57 rad/s.
     return (
-        ArmActuatorParams(rotor_inertia=0.05, stiffness=97.0, damping=0.25),
-        ArmActuatorParams(rotor_inertia=0.03, stiffness=27.0, damping=0.06),
-        ArmActuatorParams(rotor_inertia=0.02, stiffness=7.3, damping=0.014),
+        ArmActuatorParams(rotor_inertia=0.05, stiffness=160.0, damping=0.255),
+        ArmActuatorParams(rotor_inertia=0.03, stiffness=66.0, damping=0.106),
+        ArmActuatorParams(rotor_inertia=0.02, stiffness=10.0, damping=0.016),
     )
 
 
@@ -140,8 +142,9 @@ class RobotParams:
             uniform disc, m_w·R²/2.
         masses: (m0, m1, m2, m3), point masses at the tips of body and links 1-3 [kg].
         lengths: (l0, l1, l2, l3), body (axle to body mass) and link lengths [m].
-        nominal_arm_pose: (θ1, θ2, θ3) the arm holds in the paper's studies [rad]; the arm is folded so that
-            the COG Jacobian is well conditioned and the COG sits above the axle (G_x = 0 at θ0 = 0).
+        nominal_arm_pose: (θ1, θ2, θ3) the arm holds in the paper's studies [rad]: folded, so that the COG
+            Jacobian over the arm is well conditioned (condition number 3.5), with the COG above the axle
+            (G_x = 0 at θ0 = 0, to 0.1 mm) so that the robot can stand still upright.
         arm: the three flexible arm actuators.
         wheel_motor: the wheel motor.
         passive_joint: friction of the body joint.
@@ -154,7 +157,7 @@ class RobotParams:
     wheel_inertia: float | None = None
     masses: tuple[float, float, float, float] = (13.0, 1.06, 0.84, 0.5)
     lengths: tuple[float, float, float, float] = (0.125, 0.2, 0.2, 0.18)
-    nominal_arm_pose: tuple[float, float, float] = (0.5, -1.2, 0.3)
+    nominal_arm_pose: tuple[float, float, float] = (0.5, -1.2, 0.0073)
     arm: tuple[ArmActuatorParams, ArmActuatorParams, ArmActuatorParams] = field(default_factory=_default_arm_actuators)
     wheel_motor: WheelMotorParams = field(default_factory=WheelMotorParams)
     passive_joint: PassiveJointParams = field(default_factory=PassiveJointParams)

@@ -1,0 +1,209 @@
+"""The plant: energy of the conservative system, rolling and slip, plates, the arm's resonance, sensors, bad input."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from wbc_twmm import RobotParams, load_robot
+from wbc_twmm.params import ContactParams, PassiveJointParams, WheelMotorParams
+from wbc_twmm.plant import Command, Plant, SensorParams
+from wbc_twmm.terrain import Terrain, rough_floor
+
+
+def _clamped_robot(joints, params=None):
+    """The robot with some joints held: an enormous armature makes their accelerations vanish."""
+    robot = load_robot(params)
+    for name in joints:
+        robot.model.armature[robot.joints[name].idx_v] = 1.0e9
+    return robot
+
+
+RIGID_CART = ("body", "arm1", "arm2", "arm3")
+
+
+def _conservative_params():
+    base = RobotParams()
+    return replace(
+        base,
+        arm=tuple(replace(a, damping=0.0, viscous_friction=0.0) for a in base.arm),
+        wheel_motor=WheelMotorParams(viscous_friction=0.0),
+        passive_joint=PassiveJointParams(viscous=0.0, coulomb=0.0),
+        contact=ContactParams(damping=0.0, friction=0.0),
+    )
+
+
+def _energy_deviation(dt):
+    plant = Plant(load_robot(_conservative_params()), dt=dt)
+    plant.reset(q_body_arm=np.array([0.05, 0.5, -1.2, 0.0]), v_body_arm=np.array([0.0, 1.0, -1.0, 2.0]))
+    e0 = sum(plant.energy().values())
+    worst = 0.0
+    for i in range(int(round(5.0 / dt))):
+        plant.step()
+        if i % 20 == 0:
+            worst = max(worst, abs(sum(plant.energy().values()) - e0))
+    # the run is violent: the unbalanced robot falls and its body swings through the (collision-free) floor
+    assert abs(plant.q[plant.robot.joints["body"].idx_q]) > 1.0
+    return worst / e0
+
+
+def test_energy_of_unforced_frictionless_plant_is_conserved():
+    deviation = _energy_deviation(1.0e-4)
+    assert deviation < 0.005
+    # semi-implicit Euler is first order: halving the step must shrink the error markedly
+    assert _energy_deviation(0.5e-4) < 0.7 * deviation
+
+
+def test_wheel_torque_rolls_without_slip_at_the_rolling_radius():
+    robot = _clamped_robot(RIGID_CART, RobotParams(wheel_motor=WheelMotorParams(viscous_friction=0.0)))
+    plant = Plant(robot)
+    p = robot.params
+    torque = 5.0
+    command = Command(np.zeros(3), torque / p.wheel_motor.torque_constant)
+    worst_ratio = 0.0
+    for _ in range(10_000):
+        plant.step(command)
+        speed = plant.v[robot.joints["base_x"].idx_v]
+        if speed > 0.2:
+            worst_ratio = max(worst_ratio, abs(plant.contact.slip) / speed)
+    assert worst_ratio < 0.01
+    # Independent prediction: a rigid cart (mass M, wheel inertia I) rolling on a tyre compressed by its weight,
+    # rolling radius r = R - Mg/k: a = (τ/r) / (M + I/r²).
+    mass = p.wheel_mass + sum(p.masses)
+    r = p.wheel_radius - mass * p.gravity / p.contact.stiffness
+    expected = (torque / r) / (mass + p.wheel_rotational_inertia / r**2) * plant.t
+    assert plant.v[robot.joints["base_x"].idx_v] == pytest.approx(expected, rel=2e-3)
+
+
+def test_wheel_climbs_a_plate_and_comes_down():
+    thickness = 0.005
+    robot = _clamped_robot(RIGID_CART)
+    plant = Plant(robot, terrain=Terrain([(0.3, 0.3, thickness)]))
+    plant.reset(forward_speed=0.5)
+    ix, iz = robot.joints["base_x"].idx_q, robot.joints["base_z"].idx_q
+    xs, zs = [], []
+    for _ in range(20_000):
+        plant.step()
+        xs.append(plant.q[ix])
+        zs.append(plant.q[iz])
+    xs, zs = np.array(xs), np.array(zs)
+    before = zs[xs < 0.05].mean()
+    on_top = zs[(xs > 0.35) & (xs < 0.55)]
+    after = zs[xs > 0.75]
+    assert on_top.size and after.size, "the wheel must cross the plate in 2 s"
+    assert abs(on_top.mean() - before - thickness) < 0.5e-3
+    assert abs(after.mean() - before) < 0.5e-3
+    # the edge is hit as a corner: the climb takes a finite distance (no teleporting)
+    rising = xs[(zs - before > 0.1 * thickness) & (zs - before < 0.9 * thickness) & (xs < 0.35)]
+    assert rising.size > 0 and rising.min() < 0.3
+
+
+def test_wheel_leaves_the_ground_when_dropped():
+    robot = _clamped_robot(RIGID_CART)
+    plant = Plant(robot)
+    height = 0.05
+    plant.q[robot.joints["base_z"].idx_q] = height  # the tyre 5 cm above the floor
+    plant.step()
+    assert not plant.truth().in_contact
+    while not plant.truth().in_contact and plant.t < 1.0:
+        plant.step()
+    assert plant.t == pytest.approx(math.sqrt(2 * height / robot.params.gravity), abs=2 * plant.dt)  # free fall
+
+
+def test_plucked_arm_rings_at_the_documented_frequency():
+    documented = 15.0  # rad/s, ArmActuatorParams defaults (params.py) and docs/model.md
+    base = RobotParams()
+    held = replace(base, arm=tuple(replace(a, rotor_inertia=1e9) for a in base.arm))
+    robot = _clamped_robot(("base_x", "base_z", "wheel", "body"), held)
+    plant = Plant(robot)
+    plant.reset(v_body_arm=np.array([0.0, 0.3, 0.0, 0.0]))
+    plant.motor_velocity[:] = 0.0  # motors held: only the links are plucked
+    samples = []
+    for _ in range(30_000):
+        plant.step()
+        samples.append(plant.q[robot.joints["arm1"].idx_q])
+    signal = np.array(samples) - np.mean(samples)
+    n = 16 * len(signal)
+    spectrum = np.abs(np.fft.rfft(signal * np.hanning(len(signal)), n=n))
+    frequencies = 2 * np.pi * np.fft.rfftfreq(n, plant.dt)
+    low = frequencies < 30.0  # the lowest mode (the next is at ~40 rad/s)
+    peak = frequencies[low][np.argmax(spectrum[low])]
+    assert peak == pytest.approx(documented, rel=0.05)
+
+
+def test_reset_is_static_equilibrium_of_springs_and_contact():
+    robot = _clamped_robot(("body",))
+    plant = Plant(robot, terrain=rough_floor())
+    truth = plant.truth()
+    weight = sum(robot.model.inertias[i].mass for i in range(1, robot.model.njoints)) * robot.params.gravity
+    assert truth.contact_force[1] == pytest.approx(weight, rel=1e-9)
+    np.testing.assert_allclose(truth.reaction_torque, 0.0, atol=1e-9)
+    # the motors hold the springs' preload, which carries the arm's weight: nothing moves
+    torque_constants = np.array([a.torque_constant for a in robot.params.arm])
+    hold = Command(truth.spring_torque / torque_constants, 0.0)
+    for _ in range(1000):
+        plant.step(hold)
+    np.testing.assert_allclose(plant.q[robot.v_arm], truth.q[robot.v_arm], atol=1e-6)
+
+
+def test_measurement_is_quantised_sensor_data_only():
+    sensors = SensorParams(motor_encoder_resolution=1e-3, wheel_encoder_resolution=2e-3)
+    plant = Plant(load_robot(), sensors=sensors)
+    plant.reset(q_body_arm=np.array([0.01, 0.5, -1.2, 0.0]), x=0.3)
+    m = plant.measure()
+    truth = plant.truth()
+    assert set(vars(m)) == {
+        "t",
+        "motor_angles",
+        "wheel_angle",
+        "body_angle",
+        "body_rate",
+        "arm_currents",
+        "wheel_current",
+    }
+    np.testing.assert_allclose(m.motor_angles / 1e-3, np.round(m.motor_angles / 1e-3), atol=1e-9)
+    np.testing.assert_allclose(m.motor_angles, truth.motor_angles, atol=0.5e-3 + 1e-12)
+    # the wheel encoder sits in the body: it reads the wheel relative to the body
+    assert m.wheel_angle == pytest.approx(truth.wheel_angle - truth.q_body_arm[0], abs=1e-3 + 1e-12)
+    assert m.body_angle == pytest.approx(0.01)
+
+
+def test_sensor_noise_and_bias_are_applied():
+    sensors = SensorParams(body_angle_noise=0.01, body_angle_bias=0.02, body_rate_noise=0.1, seed=3)
+    plant = Plant(_clamped_robot(RIGID_CART), sensors=sensors)
+    angles = np.array([plant.measure().body_angle for _ in range(2000)])
+    assert angles.mean() == pytest.approx(0.02, abs=3 * 0.01 / math.sqrt(2000))
+    assert angles.std() == pytest.approx(0.01, rel=0.1)
+
+
+def test_currents_saturate_at_the_limit():
+    plant = Plant(_clamped_robot(RIGID_CART))
+    plant.step(Command(np.array([100.0, -100.0, 1.0]), 99.0))
+    m = plant.measure()
+    limit = plant.robot.params.arm[0].current_limit
+    np.testing.assert_allclose(m.arm_currents, [limit, -limit, 1.0])
+    assert m.wheel_current == plant.robot.params.wheel_motor.current_limit
+
+
+@pytest.mark.parametrize(
+    "command",
+    [Command(np.array([np.nan, 0.0, 0.0]), 0.0), Command(np.zeros(3), math.inf), Command(np.zeros(2), 0.0)],
+)
+def test_bad_command_is_rejected(command):
+    plant = Plant(load_robot())
+    with pytest.raises(ValueError, match="finite"):
+        plant.step(command)
+
+
+def test_bad_plant_and_terrain_inputs():
+    with pytest.raises(ValueError, match="dt"):
+        Plant(load_robot(), dt=0.0)
+    with pytest.raises(ValueError, match="body_angle_noise"):
+        SensorParams(body_angle_noise=-1.0)
+    with pytest.raises(ValueError, match="overlap"):
+        Terrain([(0.0, 1.0, 0.005), (0.5, 1.0, 0.005)])
+    with pytest.raises(ValueError, match="thickness"):
+        Terrain([(0.0, 1.0, 0.0)])
+    with pytest.raises(ValueError, match="length"):
+        Terrain([(0.0, -1.0, 0.005)])

@@ -1,0 +1,602 @@
+"""Meshcat viewer: a self-contained HTML replay of a run and a live view of a running simulation.
+
+What is drawn (both modes): the robot's visual shapes from :func:`wbc_twmm.model.urdf_text` (wheel with a spoke,
+body, arm links with their tip masses), the floor z = 0 with a stripe every 0.5 m, the iron plates of a
+:class:`~wbc_twmm.terrain.Terrain`, and optionally two markers: the measured COG (eq 3-4, small solid green
+sphere) and the commanded COG (larger translucent magenta sphere). The markers sit 0.12 m in front of the robot's
+mid-plane (toward the camera, -y) so that the body does not hide them.
+
+The camera looks at the x-z plane from -y (x to the right, z up). Meshcat 0.3.2 cannot move its camera target
+(the orbit controls always aim at the world origin), so the scene is shifted instead: everything hangs under one
+node whose translation brings the view centre to the origin. With ``follow=True`` that node follows the axle, so
+the robot stays centred and the floor moves under it.
+
+Meshcat 0.3.2 pitfalls handled here:
+
+- its web server listens on all interfaces although it prints 127.0.0.1; :class:`LiveViewer` runs its own
+  server process bound to 127.0.0.1 (web and ZeroMQ), see :func:`_serve_on_loopback`;
+- its server subprocess outlives a parent killed by a signal; :class:`LiveViewer` stops it on exit, on
+  exceptions, at interpreter exit and on SIGTERM, and the server stops itself when its parent disappears;
+- ``Visualizer.static_html`` asks the server for the scene; :func:`replay_html` needs no server at all: the
+  commands go to meshcat's own scene-tree code in memory (:class:`_OfflineWindow`).
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import select
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import weakref
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import coal
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+import umsgpack
+import zmq
+from meshcat.animation import Animation
+from meshcat.servers.tree import SceneTree
+from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+from .model import TwmmRobot, urdf_text
+from .terrain import Terrain
+
+__all__ = ["DEFAULT_FPS", "LOOPBACK", "LiveViewer", "frame_indices", "replay_html", "save_replay"]
+
+DEFAULT_FPS = 30.0
+"""Frames per second of a replay (and of :meth:`LiveViewer.maybe_display`)."""
+
+LOOPBACK = "127.0.0.1"
+"""The only address the live viewer's server listens on."""
+
+COG_COLOR = (0.1, 0.75, 0.2, 1.0)
+"""Measured COG marker colour (RGBA)."""
+
+COG_CMD_COLOR = (0.85, 0.1, 0.85, 0.45)
+"""Commanded COG marker colour (RGBA, translucent)."""
+
+FLOOR_COLOR = (0.86, 0.86, 0.83, 1.0)
+STRIPE_COLOR = (0.62, 0.62, 0.6, 1.0)
+PLATE_COLOR = (0.3, 0.33, 0.38, 1.0)
+
+_ROOT = "twmm"  # everything lives under /meshcat/twmm (the shifted scene node)
+_MARKER_Y = -0.12  # [m] markers in front of the robot's mid-plane, toward the camera
+_FLOOR_WIDTH = 0.8  # [m] along y
+_FLOOR_THICKNESS = 0.02  # [m], top face at z = 0
+_STRIPE_SPACING = 0.5  # [m]
+_FLOOR_MARGIN = 5.0  # [m] of floor beyond the trajectory and the plates
+_CAMERA_ELEVATION = 0.25  # camera height over the view centre, as a fraction of its distance
+_SERVER_START_TIMEOUT = 20.0  # [s]
+_SERVER_STOP_TIMEOUT = 3.0  # [s]
+_REPLY_TIMEOUT_MS = 5000  # a live server that does not answer within this is treated as dead
+_PARENT_POLL_MS = 500  # how often the server checks that its parent is still alive
+
+
+# -- scene -------------------------------------------------------------------------------------------------------
+class _ZCylinder(mg.Cylinder):
+    """A cylinder along z (coal's convention) instead of Meshcat's y."""
+
+    def intrinsic_transform(self) -> np.ndarray:
+        """Rotation taking Meshcat's cylinder axis (y) to z."""
+        return np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+
+
+def _material(rgba: tuple[float, ...] | np.ndarray) -> mg.MeshPhongMaterial:
+    r, g, b, a = (float(c) for c in rgba)
+    color = (round(255 * r) << 16) | (round(255 * g) << 8) | round(255 * b)
+    return mg.MeshPhongMaterial(color=color, opacity=a, transparent=a < 1.0)
+
+
+def _shape(obj: pin.GeometryObject) -> mg.Geometry:
+    geometry = obj.geometry
+    if isinstance(geometry, coal.Box):
+        return mg.Box([float(2.0 * h) for h in geometry.halfSide])
+    if isinstance(geometry, coal.Cylinder):
+        return _ZCylinder(float(2.0 * geometry.halfLength), float(geometry.radius))
+    if isinstance(geometry, coal.Sphere):
+        return mg.Sphere(float(geometry.radius))
+    raise ValueError(f"visual geometry {obj.name!r}: {type(geometry).__name__} is not supported (box/cylinder/sphere)")
+
+
+def _translation(x: float, y: float, z: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+class _Scene:
+    """The robot's visual model, the terrain and the markers, and their poses for a configuration.
+
+    Args:
+        robot: the robot.
+        terrain: plates to draw (a flat floor when ``None``).
+        x_span: (x_min, x_max) [m] the axle is expected to cover; the floor reaches beyond it and the plates.
+        follow: keep the axle at the view centre (else the view centre stays at the middle of ``x_span``).
+    """
+
+    def __init__(self, robot: TwmmRobot, terrain: Terrain | None, x_span: tuple[float, float], follow: bool) -> None:
+        if not isinstance(robot, TwmmRobot):
+            raise ValueError(f"robot must be a TwmmRobot, got {type(robot).__name__}")
+        if terrain is not None and not isinstance(terrain, Terrain):
+            raise ValueError(f"terrain must be a Terrain or None, got {type(terrain).__name__}")
+        self.robot = robot
+        self.terrain = terrain if terrain is not None else Terrain()
+        self.follow = follow
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.visual = pin.buildGeomFromUrdfString(robot.model, urdf_text(robot.params), pin.GeometryType.VISUAL)
+        self.visual_data = pin.GeometryData(self.visual)
+        self.shapes = {f"robot/{g.name}": (_shape(g), _material(g.meshColor)) for g in self.visual.geometryObjects}
+        self.radius = robot.params.wheel_radius
+        self.i_x = robot.joints["base_x"].idx_q
+        self.i_z = robot.joints["base_z"].idx_q
+        height = self.radius + sum(robot.params.lengths)  # upright robot, axle on the floor
+        self.view_z = 0.45 * height
+        # Perspective camera, 75° vertical field of view: the robot fills ~3/4 of the picture's height.
+        self.camera_distance = 0.7 * height / math.tan(math.radians(37.5))
+        plate_ends = [x for p in self.terrain.plates for x in (p.x_start, p.x_end)]
+        self.floor_lo = min(x_span[0], *plate_ends, 0.0) - _FLOOR_MARGIN
+        self.floor_hi = max(x_span[1], *plate_ends, 0.0) + _FLOOR_MARGIN
+        self.fixed_view_x = 0.5 * (x_span[0] + x_span[1])
+
+    def load(self, vis: meshcat.Visualizer) -> None:
+        """Create every object, hide Meshcat's grid and axes (they do not move with the shifted scene), aim."""
+        root = vis[_ROOT]
+        for path, (shape, material) in self.shapes.items():
+            root[path].set_object(shape, material)
+        self._load_terrain(root)
+        root["cog/actual"].set_object(mg.Sphere(0.015), _material(COG_COLOR))
+        root["cog/command"].set_object(mg.Sphere(0.03), _material(COG_CMD_COLOR))
+        vis["/Grid"].set_property("visible", False)
+        vis["/Axes"].set_property("visible", False)
+        # The default camera hangs under /Cameras/default/rotated, which is rotated by +90° about x:
+        # a point (a, b, c) of that frame is (a, -c, b) in the world. Camera at (0, -d, e·d) in the world.
+        d = self.camera_distance
+        vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, _CAMERA_ELEVATION * d, d])
+
+    def _load_terrain(self, root: meshcat.Visualizer) -> None:
+        length = self.floor_hi - self.floor_lo
+        floor = mg.Box([length, _FLOOR_WIDTH, _FLOOR_THICKNESS])
+        root["terrain/floor"].set_object(floor, _material(FLOOR_COLOR))
+        root["terrain/floor"].set_transform(_translation(self.floor_lo + length / 2, 0.0, -_FLOOR_THICKNESS / 2))
+        stripe = mg.Box([0.012, _FLOOR_WIDTH, 0.001])
+        first = math.ceil(self.floor_lo / _STRIPE_SPACING)
+        for k in range(first, math.floor(self.floor_hi / _STRIPE_SPACING) + 1):
+            node = root[f"terrain/stripes/{k - first}"]
+            node.set_object(stripe, _material(STRIPE_COLOR))
+            node.set_transform(_translation(k * _STRIPE_SPACING, 0.0, 0.0))
+        for i, plate in enumerate(self.terrain.plates):
+            node = root[f"terrain/plate_{i}"]
+            node.set_object(mg.Box([plate.length, 0.9 * _FLOOR_WIDTH, plate.thickness]), _material(PLATE_COLOR))
+            node.set_transform(_translation(plate.x_start + plate.length / 2, 0.0, plate.thickness / 2))
+
+    def poses(self, q: np.ndarray, cog: np.ndarray | None, cog_cmd: np.ndarray | None) -> dict[str, np.ndarray]:
+        """Homogeneous transform of every moving node (path under the scene node -> 4x4) for configuration q."""
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateGeometryPlacements(self.model, self.data, self.visual, self.visual_data)
+        poses = {
+            f"robot/{g.name}": self.visual_data.oMg[i].homogeneous for i, g in enumerate(self.visual.geometryObjects)
+        }
+        axle_x = float(q[self.i_x])
+        axle_z = self.radius + float(q[self.i_z])
+        for name, point in (("actual", cog), ("command", cog_cmd)):
+            if point is not None:
+                poses[f"cog/{name}"] = _translation(axle_x + point[0], _MARKER_Y, axle_z + point[1])
+        view_x = axle_x if self.follow else self.fixed_view_x
+        poses[""] = _translation(-view_x, 0.0, -self.view_z)
+        return poses
+
+
+# -- replay ------------------------------------------------------------------------------------------------------
+class _Reply:
+    """Stands in for the server's ZeroMQ socket: keeps the last reply."""
+
+    def __init__(self) -> None:
+        self.data = b""
+
+    def send(self, data: bytes) -> None:
+        self.data = data
+
+
+class _OfflineWindow:
+    """A Meshcat window without a server: commands go to meshcat's own scene-tree code, in memory.
+
+    The bridge object is meshcat's ``ZMQWebSocketBridge`` with its sockets left out (no port is opened); its
+    ``handle_zmq`` keeps the scene tree and writes the static HTML exactly as the server would.
+    """
+
+    def __init__(self) -> None:
+        self._reply = _Reply()
+        bridge = object.__new__(ZMQWebSocketBridge)
+        bridge.tree = SceneTree()
+        bridge.websocket_pool = set()
+        bridge.zmq_socket = self._reply
+        self._bridge = bridge
+
+    def send(self, command: Any) -> None:
+        """Apply one Meshcat command (what ``ViewerWindow.send`` would ship to a server)."""
+        data = command.lower()
+        self._bridge.handle_zmq([data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)])
+        if self._reply.data != b"ok":
+            raise RuntimeError(f"meshcat rejected a {data['type']} command: {self._reply.data!r}")
+
+    def get_scene(self) -> str:
+        """The self-contained HTML page of the scene."""
+        self._bridge.handle_zmq([b"get_scene"])
+        return self._reply.data.decode("utf-8")
+
+
+def _as_trajectory(
+    robot: TwmmRobot, t: Any, q: Any, cog: Any, cog_cmd: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError(f"t must be a non-empty 1-D array of times [s], got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
+        raise ValueError("t must be finite and non-decreasing")
+    q = np.asarray(q, dtype=float)
+    if q.shape != (t.size, robot.model.nq):
+        raise ValueError(f"q must have shape (len(t), nq) = ({t.size}, {robot.model.nq}), got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("q must be finite")
+    points = []
+    for name, value in (("cog", cog), ("cog_cmd", cog_cmd)):
+        if value is not None:
+            value = np.asarray(value, dtype=float)
+            if value.shape != (t.size, 2):
+                raise ValueError(f"{name} must have shape (len(t), 2) = ({t.size}, 2) [m], got {value.shape}")
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"{name} must be finite")
+        points.append(value)
+    return t, q, points[0], points[1]
+
+
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Samples shown by a replay at ``fps``: the first sample at or after each frame time, plus the last one.
+
+    Args:
+        t: sample times [s], non-decreasing.
+        fps: frames per second [1/s].
+
+    Returns:
+        Increasing sample indices; never more than one per frame period.
+    """
+    if not (math.isfinite(fps) and fps > 0.0):
+        raise ValueError(f"fps must be positive and finite, got {fps!r}")
+    n_frames = math.floor((t[-1] - t[0]) * fps + 1e-9) + 1
+    frame_times = t[0] + np.arange(n_frames) / fps
+    idx = np.minimum(np.searchsorted(t, frame_times - 1e-12, side="left"), t.size - 1)
+    return np.unique(np.append(idx, t.size - 1))
+
+
+def replay_html(
+    robot: TwmmRobot,
+    t: Any,
+    q: Any,
+    terrain: Terrain | None = None,
+    cog: Any = None,
+    cog_cmd: Any = None,
+    fps: float = DEFAULT_FPS,
+    *,
+    follow: bool = True,
+) -> str:
+    """A self-contained HTML page (Meshcat, plays offline, fetches nothing) that animates a run.
+
+    The page starts playing once, at real time, and stays on the last frame; Meshcat's "Animations" panel
+    replays, pauses and scrubs. No server is started.
+
+    Args:
+        robot: the robot.
+        t: (N,) sample times [s], non-decreasing.
+        q: (N, nq) full Pinocchio configurations [m, rad].
+        terrain: the plates to draw (a flat floor when ``None``).
+        cog: (N, 2) measured COG (x, z) relative to the axle [m] (eq 3-4), or ``None``.
+        cog_cmd: (N, 2) commanded COG (x, z) relative to the axle [m], or ``None``.
+        fps: at most this many frames per second of run time are kept (samples are not interpolated).
+        follow: keep the robot at the view centre (the floor scrolls); else a fixed view on the middle of the run.
+
+    Returns:
+        The HTML document.
+    """
+    t, q, cog, cog_cmd = _as_trajectory(robot, t, q, cog, cog_cmd)
+    frames = frame_indices(t, fps)
+    x = q[:, robot.joints["base_x"].idx_q]
+    scene = _Scene(robot, terrain, (float(x.min()), float(x.max())), follow)
+    vis = meshcat.Visualizer(window=_OfflineWindow())
+    scene.load(vis)
+    root = vis[_ROOT]
+
+    def point(value: np.ndarray | None, i: int) -> np.ndarray | None:
+        return None if value is None else value[i]
+
+    for path, T in scene.poses(q[0], point(cog, 0), point(cog_cmd, 0)).items():  # the pose before playing
+        root[path].set_transform(T)
+    animation = Animation(default_framerate=fps)
+    for i in frames:
+        # Key times are in frames of the clip (meshcat divides them by fps): the samples' own times.
+        with animation.at_frame(root, float((t[i] - t[0]) * fps)) as frame:
+            for path, T in scene.poses(q[i], point(cog, i), point(cog_cmd, i)).items():
+                frame[path].set_transform(T)
+    vis.set_animation(animation, play=True, repetitions=1)
+    return vis.static_html()
+
+
+def save_replay(path: str | Path, robot: TwmmRobot, t: Any, q: Any, **kwargs: Any) -> Path:
+    """Write :func:`replay_html` to ``path`` atomically (temporary file in the same folder, then ``os.replace``).
+
+    Args:
+        path: the HTML file to write.
+        robot: the robot.
+        t: (N,) sample times [s].
+        q: (N, nq) configurations.
+        **kwargs: ``terrain``, ``cog``, ``cog_cmd``, ``fps``, ``follow`` as for :func:`replay_html`.
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    html = replay_html(robot, t, q, **kwargs)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(html)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return path
+
+
+# -- live server -------------------------------------------------------------------------------------------------
+class _LoopbackBridge(ZMQWebSocketBridge):
+    """Meshcat's server with its web server bound to 127.0.0.1 (meshcat 0.3.2 binds every interface)."""
+
+    def make_app(self) -> Any:
+        """Meshcat's tornado application, whose ``listen`` binds the loopback address only."""
+        app = super().make_app()
+        listen = app.listen
+        app.listen = lambda port, **kwargs: listen(port, address=LOOPBACK, **kwargs)
+        return app
+
+
+def _serve_on_loopback(parent_pid: int) -> None:
+    """Body of the server process: Meshcat's ZeroMQ-websocket bridge on 127.0.0.1, until its parent is gone.
+
+    Prints ``zmq_url=...`` and ``web_url=...`` (as meshcat's own server does), then silences stdout.
+    """
+    import tornado.ioloop
+
+    bridge = _LoopbackBridge(host=LOOPBACK)  # ZeroMQ on tcp://127.0.0.1:<6000+>, web on 127.0.0.1:<7000+>
+    print(f"zmq_url={bridge.zmq_url}\nweb_url={bridge.web_url}", flush=True)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())  # nobody reads the pipe any more: never block on it
+
+    def stop_if_orphaned() -> None:
+        if os.getppid() != parent_pid:  # the parent died without stopping us (e.g. SIGKILL)
+            bridge.ioloop.stop()
+
+    tornado.ioloop.PeriodicCallback(stop_if_orphaned, _PARENT_POLL_MS).start()
+    bridge.run()
+
+
+def _read_server_urls(proc: subprocess.Popen, stderr: Any) -> tuple[str, str]:
+    deadline = time.monotonic() + _SERVER_START_TIMEOUT
+    text = ""
+    fd = proc.stdout.fileno()
+    while "web_url=" not in text or not text.endswith("\n"):
+        remaining = deadline - time.monotonic()
+        ready = select.select([fd], [], [], max(remaining, 0.0))[0] if remaining > 0 else []
+        chunk = os.read(fd, 4096) if ready else b""
+        if not chunk:
+            stderr.seek(0)
+            detail = stderr.read().decode("utf-8", "replace")[-2000:]
+            raise RuntimeError(f"the meshcat server did not start (exit code {proc.poll()}): {detail}")
+        text += chunk.decode("utf-8")
+    urls = dict(line.split("=", 1) for line in text.splitlines() if "=" in line)
+    return urls["zmq_url"], urls["web_url"]
+
+
+def _stop_process_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the server's process group (it leads its own session), SIGKILL what remains, reap the server."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            proc.wait(timeout=_SERVER_STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            continue
+        try:  # the server is gone; anything else left in its group goes now
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        break
+    proc.wait()
+
+
+_OPEN_VIEWERS: weakref.WeakSet[LiveViewer] = weakref.WeakSet()
+_previous_sigterm: Any = None
+_hooks_installed = False
+
+
+def _close_all_viewers() -> None:
+    for viewer in list(_OPEN_VIEWERS):
+        viewer.close()
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    """Stop every live viewer's server, then do what the previous SIGTERM handler would have done."""
+    _close_all_viewers()
+    previous = _previous_sigterm
+    if callable(previous):
+        previous(signum, frame)
+    elif previous != signal.SIG_IGN:  # the default action: die by this signal
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+
+
+def _install_hooks() -> None:
+    global _previous_sigterm, _hooks_installed
+    if _hooks_installed:
+        return
+    atexit.register(_close_all_viewers)
+    try:
+        _previous_sigterm = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread: atexit and the server's own parent watch still apply
+        pass
+    _hooks_installed = True
+
+
+class LiveViewer:
+    """Live Meshcat view of a running simulation, with its own server on 127.0.0.1.
+
+    The server (web and ZeroMQ) listens on the loopback address only. It runs in its own process group and is
+    stopped by :meth:`close`, by leaving the ``with`` block (also on an exception), at interpreter exit, and on
+    SIGTERM (the handler then chains to the previous one). If the parent is killed outright (SIGKILL), the server
+    notices within 0.5 s that it has been orphaned and exits.
+
+    Example::
+
+        with LiveViewer(robot, terrain) as viewer:
+            print(viewer.url)
+            for ...:
+                plant.step(command)
+                viewer.maybe_display(t, q, cog=cog, cog_cmd=cog_cmd)
+
+    Args:
+        robot: the robot.
+        terrain: the plates to draw (a flat floor when ``None``).
+        follow: keep the robot at the view centre (the floor scrolls).
+        fps: frame rate of :meth:`maybe_display`, in simulated time [1/s].
+        x_span: (x_min, x_max) [m] the run is expected to cover (the floor is drawn 5 m beyond it).
+
+    Attributes:
+        url: the page to open in a browser (``http://127.0.0.1:<port>/static/``).
+        server_pid: process id of the server (it leads its own process group).
+    """
+
+    def __init__(
+        self,
+        robot: TwmmRobot,
+        terrain: Terrain | None = None,
+        *,
+        follow: bool = True,
+        fps: float = DEFAULT_FPS,
+        x_span: tuple[float, float] = (0.0, 10.0),
+    ) -> None:
+        if not (math.isfinite(fps) and fps > 0.0):
+            raise ValueError(f"fps must be positive and finite, got {fps!r}")
+        self._scene = _Scene(robot, terrain, x_span, follow)
+        self._nq = robot.model.nq
+        self._period = 1.0 / fps
+        self._last_t: float | None = None
+        self._markers_visible = {"actual": True, "command": True}
+        _install_hooks()
+        self._stderr = tempfile.TemporaryFile()
+        code = f"from wbc_twmm.viewer import _serve_on_loopback; _serve_on_loopback({os.getpid()})"
+        self._proc: subprocess.Popen | None = subprocess.Popen(
+            [sys.executable, "-c", code],
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,  # own session and process group: killpg reaches everything it starts
+        )
+        _OPEN_VIEWERS.add(self)
+        try:
+            zmq_url, self.url = _read_server_urls(self._proc, self._stderr)
+            self._proc.stdout.close()
+            self.server_pid = self._proc.pid
+            self._vis = meshcat.Visualizer(zmq_url=zmq_url)  # prints the URL
+            socket = self._vis.window.zmq_socket
+            socket.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)
+            socket.setsockopt(zmq.SNDTIMEO, _REPLY_TIMEOUT_MS)
+            socket.setsockopt(zmq.LINGER, 0)
+            self._vis.delete()
+            self._scene.load(self._vis)
+            self._root = self._vis[_ROOT]
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def is_open(self) -> bool:
+        """True until :meth:`close`."""
+        return self._proc is not None
+
+    def display(self, q: Any, cog: Any = None, cog_cmd: Any = None) -> None:
+        """Show configuration ``q`` (nq,) [m, rad] and the COG markers ((x, z) relative to the axle [m]).
+
+        A marker that is not given is hidden. Costs a few hundred microseconds per call (one local ZeroMQ round
+        trip per moving object); call it at ~30 Hz, or use :meth:`maybe_display`.
+        """
+        if self._proc is None:
+            raise RuntimeError("the live viewer is closed")
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._nq,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be a finite array of shape ({self._nq},), got {q!r}")
+        points = {}
+        for name, value in (("actual", cog), ("command", cog_cmd)):
+            if value is not None:
+                value = np.asarray(value, dtype=float)
+                if value.shape != (2,) or not np.all(np.isfinite(value)):
+                    label = "cog" if name == "actual" else "cog_cmd"
+                    raise ValueError(f"{label} must be a finite (x, z) pair [m], got {value!r}")
+            points[name] = value
+        try:
+            for name, value in points.items():
+                if (value is not None) != self._markers_visible[name]:
+                    self._markers_visible[name] = value is not None
+                    self._root[f"cog/{name}"].set_property("visible", value is not None)
+            for path, T in self._scene.poses(q, points["actual"], points["command"]).items():
+                self._root[path].set_transform(T)
+        except zmq.Again as err:
+            raise RuntimeError(f"the meshcat server (pid {self.server_pid}) does not answer") from err
+
+    def maybe_display(self, t: float, q: Any, cog: Any = None, cog_cmd: Any = None) -> bool:
+        """:meth:`display` if at least 1/fps of simulated time ``t`` [s] has passed since the last shown frame.
+
+        Returns:
+            Whether a frame was sent.
+        """
+        if self._last_t is not None and self._last_t <= t < self._last_t + self._period:
+            return False
+        self.display(q, cog, cog_cmd)
+        self._last_t = t
+        return True
+
+    def close(self) -> None:
+        """Stop the server (its whole process group) and release the connection. Safe to call twice."""
+        proc, self._proc = self._proc, None
+        _OPEN_VIEWERS.discard(self)
+        vis = getattr(self, "_vis", None)
+        if vis is not None:
+            vis.window.zmq_socket.close(linger=0)
+        if proc is not None:
+            _stop_process_group(proc)
+            if proc.stdout is not None and not proc.stdout.closed:
+                proc.stdout.close()
+        self._stderr.close()
+
+    def __enter__(self) -> LiveViewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        if getattr(self, "_proc", None) is not None:
+            self.close()
+
