@@ -12,6 +12,7 @@ from wbc_twmm.observers import (
     ReactionTorqueObserver,
     interactive_torque,
 )
+from wbc_twmm.plant import Command, Plant
 
 TS = 1e-3
 
@@ -153,6 +154,41 @@ def test_interactive_torque_is_gravity_at_rest():
     tau = interactive_torque(robot, q, np.zeros(4))
     # Only m3 at l3 off the vertical: gravity torque −m3·g·l3 on every joint (a +y rotation lowers the tip).
     assert np.allclose(tau, -p.masses[3] * p.gravity * p.lengths[3] * np.ones(3))
+
+
+def test_rtob_follows_the_spring_torque_on_the_plant():
+    # The flexible-joint plant with base, wheel and body clamped (huge armature); the arm motors follow sinusoids
+    # plus a step (which rings the arm) under a motor-side PD computed from the measurements only. The RTOB
+    # (τint = 0, nominal = true motor parameters) must follow each joint's true spring torque.
+    robot = load_robot()
+    for name in ("base_x", "base_z", "wheel", "body"):
+        robot.model.armature[robot.joints[name].idx_v] = 1e9
+    plant = Plant(robot)
+    substeps = int(round(TS / plant.dt))
+    rtob = ReactionTorqueObserver.for_arm(robot.params, period=TS)
+    diff = PseudoDifferentiator(size=3, period=TS)
+    home = plant.measure().motor_angles
+    diff.reset(position=home)
+    kt = np.array([a.torque_constant for a in robot.params.arm])
+    amp, w = np.array([0.15, 0.2, 0.3]), 2 * np.pi * np.array([0.7, 1.1, 1.6])
+    kp, kd = np.array([400.0, 150.0, 40.0]), np.array([20.0, 8.0, 2.0])
+    n = 3000
+    estimate, truth, t = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    for k in range(n):
+        m = plant.measure()
+        velocity = diff.update(m.motor_angles)
+        estimate[k] = rtob.update(m.arm_currents, velocity)
+        truth[k] = plant.truth().spring_torque
+        t[k] = m.t
+        target = home + amp * np.sin(w * m.t) + 0.05 * (m.t > 1.0)
+        command = Command((kp * (target - m.motor_angles) - kd * velocity) / kt, 0.0)
+        for _ in range(substeps):
+            plant.step(command)
+    after = t > 0.2
+    span = np.ptp(truth[after], axis=0)
+    rms = np.sqrt(np.mean((estimate[after] - truth[after]) ** 2, axis=0))
+    assert np.all(span > 1.0)  # the torques really move
+    assert np.all(rms < 0.05 * span)
 
 
 @pytest.mark.parametrize(
