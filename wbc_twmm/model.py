@@ -249,6 +249,11 @@ class TwmmRobot:
         rel = world - self.data.oMi[self.body_id].translation
         return np.array([rel[0], rel[2]])
 
+    def mass_matrix_diagonal(self, q: np.ndarray) -> np.ndarray:
+        """Diagonal of the rigid joint-space inertia for (θ0..θ3) at pose ``q``, base and wheel held [kg·m²]."""
+        mass = pin.crba(self.model, self.data, self.configuration(np.asarray(q, dtype=float)))
+        return mass[self.v_body_arm, self.v_body_arm].copy()
+
     def arm_modes(self, q: np.ndarray, stiffness: np.ndarray | None = None) -> np.ndarray:
         """Natural frequencies of the arm's link side with the motors held and the body clamped [rad/s].
 

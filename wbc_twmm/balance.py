@@ -1,0 +1,138 @@
+"""Stabilisation of the passive joint through the wheel (paper Section V-B, eq 38-47), and the drive profile.
+
+One tick of :class:`WheelStabiliser`:
+
+1. eq 40 with the gravity sign of eq 38 corrected (see ``docs/errata.md``) and the drive-position extension:
+   θ̈w* = K_pd·(θ0 − θ0cmd) + K_vd·(θ̇0 − θ̇0cmd) + K_px·(x − x_cmd) + K_vx·(ẋ − ẋ_cmd) + ẍ_cmd/R + θ̈w,int,
+   where θ̈w,int cancels the arm's reaction on the body (eq 40's last term, see :func:`interaction_coefficients`);
+2. eq 43-44: θ̇w_cmd and θw_cmd integrate θ̈w*;
+3. eq 45-47 in wheel angles: θ̈w_ref = θ̈w* + K_p·(θw_cmd − θw) + K_v·(θ̇w_cmd − θ̇w). The feed-forward θ̈w* is
+   not printed in eq 47; without it the wheel lags its own command by the PD's time constant.
+
+θw is the absolute wheel angle (x = R·θw): the encoder (wheel relative to the body) plus the body angle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .gains import Gains
+from .model import TwmmRobot
+
+
+def interaction_coefficients(robot: TwmmRobot, q_body_arm: np.ndarray) -> np.ndarray:
+    """Wheel acceleration per unit arm acceleration that leaves the body's acceleration unchanged [rad/rad].
+
+    Under the rolling constraint, the sum of the wheel and body rows of the dynamics is free of the wheel
+    motor's torque (it acts +τ on the wheel, −τ on the body): c_w·θ̈w + c_0·θ̈0 + c_a·q̈a + h = 0. A wheel
+    acceleration −(c_a/c_w)·q̈a therefore cancels the arm's effect on θ̈0. This is the model-based form of
+    eq 40's interactive term −M1·l_d·θ̈d/((m0 + M1)·R), which is its point-mass, small-angle approximation.
+
+    Args:
+        robot: the nominal model.
+        q_body_arm: the pose (θ0..θ3) [rad] at which the rows are evaluated.
+
+    Returns:
+        −c_a/c_w, shape (3,).
+    """
+    model = robot.model
+    mass = pin.crba(model, robot.data, robot.configuration(np.asarray(q_body_arm, dtype=float)))
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    j = robot.joints
+    rolling = np.zeros(model.nv)  # θ̇w = 1 with x = R·θw
+    rolling[j["base_x"].idx_v] = robot.params.wheel_radius
+    rolling[j["wheel"].idx_v] = 1.0
+    summed_row = rolling @ mass + mass[j["body"].idx_v]  # wheel row (projected on the rolling) + body row
+    return -summed_row[robot.v_arm] / (summed_row @ rolling)
+
+
+@dataclass(frozen=True)
+class DriveProfile:
+    """A minimum-jerk forward drive: from 0 to ``distance`` [m] over ``duration`` [s], starting at ``start`` [s]."""
+
+    distance: float = 3.8
+    duration: float = 8.0
+    start: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.distance) and math.isfinite(self.start)):
+            raise ValueError("DriveProfile.distance and start must be finite")
+        if not (math.isfinite(self.duration) and self.duration > 0.0):
+            raise ValueError(f"DriveProfile.duration must be positive, got {self.duration!r}")
+
+    def sample(self, t: float) -> tuple[float, float, float]:
+        """(x [m], ẋ [m/s], ẍ [m/s²]) of the command at time ``t``."""
+        s = min(max((t - self.start) / self.duration, 0.0), 1.0)
+        if s <= 0.0 or s >= 1.0:
+            return self.distance * s, 0.0, 0.0
+        shape = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+        rate = 30.0 * s**2 * (1.0 - s) ** 2 / self.duration
+        acceleration = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / self.duration**2
+        return self.distance * shape, self.distance * rate, self.distance * acceleration
+
+    @property
+    def end(self) -> float:
+        """When the command arrives [s]."""
+        return self.start + self.duration
+
+
+class WheelStabiliser:
+    """The wheel's acceleration reference from the body angle and the drive command (module docstring).
+
+    Args:
+        gains: K_pd, K_vd, K_px, K_vx, K_p, K_v and the period.
+        wheel_radius: R [m].
+        interaction: −c_a/c_w of :func:`interaction_coefficients` (zeros disable the interactive term).
+        body_angle_command: θ0cmd [rad]; the paper uses 0 (its θ̇0cmd is 0 too).
+    """
+
+    def __init__(
+        self, gains: Gains, wheel_radius: float, interaction: np.ndarray, body_angle_command: float = 0.0
+    ) -> None:
+        self.gains = gains
+        self.radius = wheel_radius
+        self.interaction = np.asarray(interaction, dtype=float)
+        self.body_angle_command = body_angle_command
+        self.angle_command = 0.0
+        self.rate_command = 0.0
+
+    def reset(self, wheel_angle: float, wheel_rate: float = 0.0) -> None:
+        """Start the integrated command (eq 43) at the wheel's present state."""
+        self.angle_command, self.rate_command = wheel_angle, wheel_rate
+
+    def update(
+        self,
+        body_angle: float,
+        body_rate: float,
+        wheel_angle: float,
+        wheel_rate: float,
+        drive: tuple[float, float, float],
+        arm_acceleration: np.ndarray,
+    ) -> float:
+        """One control tick: the wheel acceleration reference θ̈w_ref [rad/s²].
+
+        Args:
+            body_angle: θ0 [rad] (inclinometer).
+            body_rate: θ̇0 [rad/s] (gyro).
+            wheel_angle: absolute θw [rad].
+            wheel_rate: absolute θ̇w [rad/s].
+            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²]) of the drive profile.
+            arm_acceleration: the arm's acceleration references (θ̈1..θ̈3) [rad/s²] of this tick.
+        """
+        g, radius = self.gains, self.radius
+        x_cmd, v_cmd, a_cmd = drive
+        balance = (
+            g.kpd * (body_angle - self.body_angle_command)
+            + g.kvd * body_rate
+            + g.kpx * (radius * wheel_angle - x_cmd)
+            + g.kvx * (radius * wheel_rate - v_cmd)
+            + a_cmd / radius
+            + float(self.interaction @ arm_acceleration)
+        )
+        self.rate_command += g.period * balance  # eq 43
+        self.angle_command += g.period * self.rate_command
+        return balance + g.kp * (self.angle_command - wheel_angle) + g.kv * (self.rate_command - wheel_rate)

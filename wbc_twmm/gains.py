@@ -1,0 +1,154 @@
+"""Controller gains: the paper's Tables VI and VII, and the set designed for this model.
+
+Units: K_hp [1/s²], K_hv [1/s] (eq 33); K_pn [1/s²], K_vn [1/s], K_r [1/(kg·m²)] (eq 37); K_pd [1/s²],
+K_vd [1/s] (eq 40); K_px [rad/(s²·m)], K_vx [rad·s/(s²·m)] (the drive-position extension of eq 40); K_p [1/s²],
+K_v [1/s] (eq 47). Observer cutoffs in rad/s, the control period in s.
+
+Every deviation from the paper's numbers is in :func:`designed` with its reason; ``docs/results.md`` has the
+closed-loop eigenvalues that justify them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+from scipy.signal import place_poles
+
+from .model import TwmmRobot
+from .observers import DEFAULT_DIFFERENTIATOR_CUTOFF, DEFAULT_DOB_CUTOFF, DEFAULT_RTOB_CUTOFF
+from .rrc import design_gains, effective_arm_inertia
+from .wheel import linearise_passive_joint
+
+
+@dataclass(frozen=True)
+class Gains:
+    """All controller gains (see the module docstring for units).
+
+    Attributes:
+        khp, khv: COG work-space PD (eq 33).
+        kpn, kvn: null-space joint PD per arm joint (eq 37).
+        kr: reaction-torque feedback per arm joint (eq 37); zero disables RRC.
+        kpd, kvd: passive-joint stabilisation through the wheel (eq 40).
+        kpx, kvx: wheel feedback on the drive-position error x − x_cmd and its rate (an extension of eq 40 that
+            makes the robot follow a position profile; 0 gives the paper's eq 40).
+        kp, kv: wheel position/velocity loop on the integrated command (eq 47).
+        weights: diagonal W of the weighted pseudo-inverse over (θ0..θ3) (eq 30).
+        differentiator_cutoff, dob_cutoff, rtob_cutoff: observer cutoffs.
+        period: control period Ts.
+    """
+
+    khp: float = 900.0
+    khv: float = 60.0
+    kpn: tuple[float, float, float] = (225.0, 225.0, 225.0)
+    kvn: tuple[float, float, float] = (60.0, 60.0, 60.0)
+    kr: tuple[float, float, float] = (10.4, 10.4, 10.4)
+    kpd: float = 80.0
+    kvd: float = 22.6
+    kpx: float = 0.0
+    kvx: float = 0.0
+    kp: float = 900.0
+    kv: float = 48.0
+    weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    differentiator_cutoff: float = DEFAULT_DIFFERENTIATOR_CUTOFF
+    dob_cutoff: float = DEFAULT_DOB_CUTOFF
+    rtob_cutoff: float = DEFAULT_RTOB_CUTOFF
+    period: float = 1.0e-3
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            values = value if isinstance(value, (tuple, list)) else (value,)
+            if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+                raise ValueError(f"Gains.{name} must be finite, got {value!r}")
+        for name in ("kpn", "kvn", "kr"):
+            if len(getattr(self, name)) != 3:
+                raise ValueError(f"Gains.{name} needs one value per arm joint (3)")
+        for name in ("khp", "khv", "kp", "kv", "period", "differentiator_cutoff", "dob_cutoff", "rtob_cutoff"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"Gains.{name} must be positive, got {getattr(self, name)!r}")
+        if min(self.kr) < 0.0 or min(self.kpn) < 0.0 or min(self.kvn) < 0.0:
+            raise ValueError("Gains.kpn, kvn and kr must be non-negative")
+        if len(self.weights) != 4 or min(self.weights) <= 0.0:
+            raise ValueError("Gains.weights must be four positive numbers (W of eq 30 over θ0..θ3)")
+
+    def without_rrc(self) -> Gains:
+        """The same gains with K_r = 0: the paper's baseline (line 4 of Figs 11-12)."""
+        return replace(self, kr=(0.0, 0.0, 0.0))
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def table_vi() -> Gains:
+    """The simulation gains of the paper's Table VI, as printed (one K_r for all joints)."""
+    return Gains()
+
+
+def table_vii() -> Gains:
+    """The experiment gains of the paper's Table VII, as printed (its K_pd = 10.5 does not stabilise the model)."""
+    return Gains(
+        kpd=10.5,
+        kvd=27.2,
+        khp=900.0,
+        khv=60.5,
+        kpn=(246.7, 246.7, 246.7),
+        kvn=(62.8, 62.8, 62.8),
+        kr=(11.5, 8.9, 6.0),
+        kp=900.0,
+        kv=60.0,
+    )
+
+
+DRIVE_POLES = (-1.2, -1.6, -4.0, -28.0)
+"""Closed-loop poles [1/s] of the linearised body + drive loop (state: x − x_cmd, its rate, θ0, θ̇0)."""
+
+
+def drive_loop_gains(robot: TwmmRobot, poles: tuple[float, ...] = DRIVE_POLES) -> tuple[float, float, float, float]:
+    """(K_pd, K_vd, K_px, K_vx) placing the poles of the body + drive loop under wheel acceleration control.
+
+    The loop is the linearisation of :func:`wbc_twmm.wheel.linearise_passive_joint`, θ̈0 = a·θ0 + b·θ̈w, plus
+    the rolling ẍ = R·θ̈w, closed by θ̈w = K_pd·θ0 + K_vd·θ̇0 + K_px·(x − x_cmd) + K_vx·(ẋ − ẋ_cmd).
+    """
+    lin = linearise_passive_joint(robot)
+    radius = robot.params.wheel_radius
+    A = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, lin.a, 0]], dtype=float)
+    B = np.array([[0.0], [radius], [0.0], [lin.b]])
+    K = -place_poles(A, B, np.asarray(poles, dtype=float)).gain_matrix[0]
+    return float(K[2]), float(K[3]), float(K[0]), float(K[1])
+
+
+def designed(robot: TwmmRobot) -> Gains:
+    """The gains this project uses by default, derived from the nominal model rather than copied.
+
+    - COG PD K_hp = 900, K_hv = 60 (Tables VI/VII: critically damped at 30 rad/s).
+    - Null space per arm joint from eq 20 with the model's effective arm inertia M_a,k and stiffness K_k at the
+      nominal pose: K_r = 4/M_a, K_pn = ω_a², K_vn = 4·ω_a, ω_a = sqrt(K_k/M_a,k). (Table VII's K_r were tuned on
+      the real robot, whose inertias differ: docs/observers_rrc.md compares them.)
+    - Wheel: the paper's K_pd = 10.5 does not stabilise the body once eq 38's gravity sign is corrected; K_pd,
+      K_vd and the drive-position gains place the poles :data:`DRIVE_POLES` of the linearised loop.
+    - Eq 47's K_p = 900, K_v = 60 (Table VII).
+    - W = diag(M_00, M_11, M_22, M_33) of the nominal mass matrix at the nominal pose, the virtual inertia of
+      Section V-A.
+    """
+    pose = np.array(robot.params.nominal_arm_pose)
+    inertia = effective_arm_inertia(robot, pose)
+    stiffness = np.array([a.stiffness for a in robot.params.arm])
+    rrc = design_gains(inertia, stiffness)
+    kpd, kvd, kpx, kvx = drive_loop_gains(robot)
+    weights = robot.mass_matrix_diagonal(np.array([0.0, *pose]))
+    return Gains(
+        khp=900.0,
+        khv=60.0,
+        kpn=tuple(float(v) for v in rrc.kpn),
+        kvn=tuple(float(v) for v in rrc.kvn),
+        kr=tuple(float(v) for v in rrc.kr),
+        kpd=kpd,
+        kvd=kvd,
+        kpx=kpx,
+        kvx=kvx,
+        kp=900.0,
+        kv=60.0,
+        weights=tuple(float(w) for w in weights),
+    )
