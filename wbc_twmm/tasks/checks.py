@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -17,7 +19,8 @@ def finite_vector(field: str, value: object, size: int) -> np.ndarray:
             arr = arr.reshape(1)
         else:
             raise ValueError(f"{field} must have shape ({size},), got shape {arr.shape}")
-    if not np.isfinite(arr).all():
+    # One dot product instead of isfinite().all(): NaN and inf propagate (a norm beyond 1e154 is refused too).
+    if not math.isfinite(arr.dot(arr)):
         raise ValueError(f"{field} must be finite, got {arr}")
     return arr
 

@@ -58,9 +58,16 @@ class CoMTask(Task):
             raise ValueError(f"{name}.axes must be distinct letters among 'x', 'y', 'z', got {axes!r}")
         super().__init__(model, len(axes), name=name, kp=kp, kd=kd, weight=weight, movable_joints=movable_joints)
         self.axes = axes
-        self._rows = np.array([_AXES[a] for a in axes], dtype=np.intp)
+        rows = [_AXES[a] for a in axes]
+        steps = {b - a for a, b in zip(rows, rows[1:], strict=False)}
+        # Rows as a slice where possible (a view, cheaper than fancy indexing).
+        self._rows = slice(rows[0], rows[-1] + 1, steps.pop()) if len(steps) == 1 and min(steps) > 0 else rows
+        if len(rows) == 1:
+            self._rows = slice(rows[0], rows[0] + 1)
         self.root_id = 0 if subtree is None else self._joint_id(model, "subtree", subtree)
         self.origin_id = None if relative_to is None else self._joint_id(model, "relative_to", relative_to)
+        # Computing the subtree Jacobian fills the Jacobians of the joints supporting the subtree root.
+        self._origin_in_support = self.origin_id is not None and self.origin_id in model.supports[self.root_id]
         self.position = np.zeros(self.dim)
         self.velocity = np.zeros(self.dim)
         self._target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -88,30 +95,40 @@ class CoMTask(Task):
 
     def measure(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """(x [m], ẋ [m/s]) of the task at the configuration's state, on the task's axes."""
-        pos, vel, _ = self._state(configuration)
-        return pos[self._rows], vel[self._rows]
+        pos, jac, _ = self._kinematics(configuration)
+        return pos[self._rows], (jac @ configuration.v)[self._rows]
 
-    def _state(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        pos, vel, acc = configuration.com_state(self.root_id)
-        if self.origin_id is not None:
-            o_pos, o_vel, o_acc = configuration.joint_origin_state(self.origin_id)
-            pos, vel, acc = pos - o_pos, vel - o_vel, acc - o_acc
-        return pos, vel, acc
+    def _kinematics(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x [m], J [m/rad], J̇·v [m/s²]) on all three axes, relative to the chosen origin."""
+        data = configuration.data
+        root, origin = self.root_id, self.origin_id
+        jac = configuration.com_jacobian(root)
+        if root == 0:
+            pos, acc = data.com[0].copy(), data.acom[0].copy()
+        else:
+            # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i, about its origin.
+            placement = data.oMi[root]
+            rot = placement.rotation
+            pos = rot @ data.com[root] if origin == root else placement.act(data.com[root])
+            acc = rot @ data.acom[root]
+        if origin is not None:
+            if origin != root:
+                pos = pos - data.oMi[origin].translation
+            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
+            acc = acc - pin.getClassicalAcceleration(self.model, data, origin, pin.LOCAL_WORLD_ALIGNED).linear
+        return pos, jac, acc
 
     def update(self, configuration: Configuration) -> None:
         """Refresh error, Jacobian, drift and desired acceleration (eq 28, 33)."""
-        if self._target is None:
+        target = self._target
+        if target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
-        pos, vel, acc = self._state(configuration)
+        pos, jac, acc = self._kinematics(configuration)
         rows = self._rows
-        jac = configuration.com_jacobian(self.root_id)
-        if self.origin_id is not None:
-            jac = jac - configuration.joint_jacobian(self.origin_id)[:3]
-        self.jacobian = jac[rows]
+        self.jacobian = jac = jac[rows]
         self.position = pos[rows]
-        self.velocity = vel[rows]
+        self.velocity = jac @ configuration.v
         self.drift = acc[rows]
-        x_cmd, v_cmd, a_cmd = self._target
-        self.error = x_cmd - self.position
-        self.error_rate = v_cmd - self.velocity
-        self.acceleration = a_cmd + self.kp * self.error + self.kd * self.error_rate
+        self.error = error = target[0] - self.position
+        self.error_rate = error_rate = target[1] - self.velocity
+        self.acceleration = target[2] + self.kp * error + self.kd * error_rate

@@ -77,6 +77,7 @@ class Configuration:
         pin.centerOfMass(self.model, self.data, self.q, self.v, self._zero, True)
         self._com_jac.clear()
         self._joint_jac_ready = False
+        self._last_root: int | None = None
 
     # -- quantities read by the tasks -------------------------------------------------------------------------
     def com_state(self, root_joint_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -99,6 +100,7 @@ class Configuration:
         if jac is None:
             jac = pin.jacobianSubtreeCenterOfMass(self.model, self._data_jac, self.q, root_joint_id)
             self._com_jac[root_joint_id] = jac
+            self._last_root = root_joint_id
         return jac
 
     def joint_origin_state(self, joint_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -114,9 +116,15 @@ class Configuration:
             pin.getClassicalAcceleration(m, d, joint_id, frame).linear,
         )
 
-    def joint_jacobian(self, joint_id: int) -> np.ndarray:
-        """Jacobian of a joint frame, world-aligned axes at the joint origin, shape (6, nv): linear rows first."""
-        if not self._joint_jac_ready:
+    def joint_jacobian(self, joint_id: int, supported_root: int | None = None) -> np.ndarray:
+        """Jacobian of a joint frame, world-aligned axes at the joint origin, shape (6, nv): linear rows first.
+
+        Args:
+            joint_id: the joint.
+            supported_root: a subtree root that ``joint_id`` supports; if the last :meth:`com_jacobian` computed
+                was that subtree's, the joint's Jacobian is already there and is not recomputed.
+        """
+        if not (self._joint_jac_ready or (supported_root is not None and supported_root == self._last_root)):
             pin.computeJointJacobians(self.model, self._data_jac, self.q)
             self._joint_jac_ready = True
         return pin.getJointJacobian(self.model, self._data_jac, joint_id, pin.LOCAL_WORLD_ALIGNED)

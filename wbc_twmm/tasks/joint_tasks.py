@@ -185,4 +185,3 @@ class ResonanceRatioTask(JointSpaceTask):
         self.error = error
         self.error_rate = error_rate
         self.acceleration = self.kp * error + self.kd * error_rate - self.kr * self._tau
-

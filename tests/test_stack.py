@@ -1,0 +1,304 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.linalg import null_space
+from scipy.optimize import lsq_linear, minimize
+
+from wbc_twmm import load_robot
+from wbc_twmm.stack import Group, Status, TaskStack
+from wbc_twmm.tasks import (
+    CoMTask,
+    Configuration,
+    Dynamics,
+    JointDampingTask,
+    JointLimits,
+    PostureTask,
+    ResonanceRatioTask,
+    load_panda,
+)
+
+BODY_ARM = ("body", "arm1", "arm2", "arm3")
+ARM = BODY_ARM[1:]
+PANDA_ARM = tuple(f"panda_joint{i}" for i in range(1, 8))
+PANDA_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, 0.0])
+W = np.array([2.0, 1.0, 0.5, 0.25])  # a non-uniform joint weighting (eq 30)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_panda()
+
+
+def twmm_problem(robot, th=(0.05, 0.6, -0.9, 0.4), dth=(0.3, -0.5, 0.8, 0.2), seed=0):
+    rng = np.random.default_rng(seed)
+    model = robot.model
+    q = robot.configuration(np.asarray(th))
+    v = np.zeros(model.nv)
+    v[robot.v_body_arm] = dth
+    config = Configuration(model, q, v)
+    cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=400.0, kd=40.0, name="cog")
+    cog.set_target(robot.cog(np.asarray(th)) + rng.uniform(-0.01, 0.01, 2))
+    rrc = ResonanceRatioTask(model, ARM, kpn=225.0, kvn=30.0, kr=0.1, zero_joints=("body",))
+    rrc.set_target(np.asarray(th[1:]) + rng.uniform(-0.3, 0.3, 3))
+    rrc.set_reaction_torque(rng.uniform(-2, 2, 3))
+    return config, cog, rrc
+
+
+def primary_error(task, sol, config):
+    task.update(config)
+    return task.jacobian @ sol.qdd + task.drift - task.acceleration
+
+
+@pytest.mark.parametrize("method", ["nullspace", "qp"])
+def test_primary_exact_whatever_the_secondary_asks(robot, method):
+    for seed in range(5):
+        config, cog, rrc = twmm_problem(robot, seed=seed)
+        rrc.set_reaction_torque(np.random.default_rng(seed).uniform(-1e3, 1e3, 3))  # a wild secondary request
+        stack = TaskStack(robot.model, [cog, rrc], method=method, joints=BODY_ARM, weights=W)
+        sol = stack.solve(config)
+        assert sol.status is Status.SOLVED, sol.message
+        tol = 1e-10 if method == "nullspace" else 1e-7
+        np.testing.assert_allclose(primary_error(cog, sol, config), 0.0, atol=tol)
+
+
+def test_incompatible_secondary_is_the_least_squares_optimum_in_the_null_space(robot):
+    """Eq 29 with a reference on every joint: min ‖q̈ − φ‖_W over {J q̈ = b}, computed with a null-space basis."""
+    config, cog, rrc = twmm_problem(robot)
+    sol = TaskStack(robot.model, [cog, rrc], joints=BODY_ARM, weights=W).solve(config)
+    J = cog.jacobian[:, robot.v_body_arm]
+    b = cog.acceleration - cog.drift
+    phi = np.concatenate([[0.0], rrc.acceleration[:3]])  # eq 35-36: zero on θ0
+    Z = null_space(J)
+    x0 = np.linalg.lstsq(J, b, rcond=None)[0]
+    sw = np.sqrt(W)
+    u = np.linalg.lstsq(sw[:, None] * Z, sw * (phi - x0), rcond=None)[0]
+    np.testing.assert_allclose(sol.qdd_joints, x0 + Z @ u, atol=1e-9)
+    assert sol.residuals[1] > 1.0  # really incompatible
+
+
+def test_compatible_secondary_is_met_and_three_levels_keep_strict_priority(panda):
+    config = Configuration(panda, PANDA_HOME, 0.1 * np.ones(panda.nv))
+    com = CoMTask(panda, kp=50.0, kd=10.0)
+    com.set_target(pin.centerOfMass(panda, panda.createData(), PANDA_HOME) + [0.03, -0.02, 0.01])
+    wrist = PostureTask(panda, PANDA_ARM[4:], kp=20.0, kd=5.0, name="wrist")  # 3 rows, 4 free dof: compatible
+    wrist.set_target(PANDA_HOME[4:7] + 0.2)
+    posture = PostureTask(panda, PANDA_ARM, kp=5.0, kd=2.0)
+    posture.set_target(PANDA_HOME[:7] - 0.1)
+    sol = TaskStack(panda, [com, wrist, posture], joints=PANDA_ARM).solve(config)
+    assert sol.status is Status.SOLVED, sol.message
+    assert sol.residuals[0] < 1e-10 and sol.residuals[1] < 1e-9
+    # Level 3 is the least-squares optimum in the null space of levels 1-2 (independent: basis + lstsq).
+    A12 = np.vstack([com.jacobian[:, :7], wrist.jacobian[:, :7]])
+    b12 = np.concatenate([com.acceleration - com.drift, wrist.acceleration])
+    Z = null_space(A12)
+    x0 = np.linalg.lstsq(A12, b12, rcond=None)[0]
+    u = np.linalg.lstsq(Z, posture.acceleration - x0, rcond=None)[0]
+    np.testing.assert_allclose(sol.qdd_joints, x0 + Z @ u, atol=1e-9)
+    qp = TaskStack(panda, [com, wrist, posture], method="qp", joints=PANDA_ARM).solve(config)
+    np.testing.assert_allclose(qp.qdd_joints, sol.qdd_joints, atol=1e-6)
+
+
+def test_nullspace_and_qp_agree_without_active_bounds(robot, panda):
+    config, cog, rrc = twmm_problem(robot)
+    limits = JointLimits(qdd_max=1e4)  # present, never active
+    ns = TaskStack(robot.model, [cog, rrc], joints=BODY_ARM, weights=W).solve(config).qdd_joints
+    qp = TaskStack(robot.model, [cog, rrc], method="qp", joints=BODY_ARM, weights=W, limits=limits)
+    for _ in range(3):  # warm-started ticks
+        sol = qp.solve(config)
+        assert sol.status is Status.SOLVED, sol.message
+        np.testing.assert_allclose(sol.qdd_joints, ns, atol=1e-6)
+    pconfig = Configuration(panda, PANDA_HOME, np.zeros(panda.nv))
+    com = CoMTask(panda, kp=50.0, kd=10.0)
+    com.set_target(pin.centerOfMass(panda, panda.createData(), PANDA_HOME) + [0.05, 0.0, 0.0])
+    posture = PostureTask(panda, PANDA_ARM, kp=10.0, kd=5.0)
+    posture.set_target(PANDA_HOME[:7] + 0.1)
+    a = TaskStack(panda, [com, posture], joints=PANDA_ARM).solve(pconfig).qdd_joints
+    b = TaskStack(panda, [com, posture], method="qp", joints=PANDA_ARM).solve(pconfig).qdd_joints
+    np.testing.assert_allclose(b, a, atol=1e-6)
+
+
+def test_paper_method_adds_the_null_space_reference_without_projection(robot):
+    """Eq 31: q̈ = J⁺ẍ_ref + q̈_null, with J⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹ and no J̇·v."""
+    config, cog, rrc = twmm_problem(robot)
+    sol = TaskStack(robot.model, [cog, rrc], method="paper", joints=BODY_ARM, weights=W).solve(config)
+    J = cog.jacobian[:, robot.v_body_arm]
+    pinv = np.diag(1 / W) @ J.T @ np.linalg.inv(J @ np.diag(1 / W) @ J.T)
+    expected = pinv @ cog.acceleration + np.concatenate([[0.0], rrc.acceleration[:3]])
+    np.testing.assert_allclose(sol.qdd_joints, expected, atol=1e-10)
+
+
+def test_acceleration_bounds_active_primary_degrades_only_as_far_as_forced(robot):
+    config, cog, rrc = twmm_problem(robot)
+    cog.set_gains(4e4, 400.0)  # a primary request the bounds cannot allow
+    qdd_max = 20.0
+    stack = TaskStack(robot.model, [cog, rrc], method="qp", joints=BODY_ARM, limits=JointLimits(qdd_max=qdd_max))
+    sol = stack.solve(config)
+    assert np.all(np.abs(sol.qdd_joints) <= qdd_max + 1e-7)
+    assert sol.status is Status.DEGRADED and "bounds active" in sol.message
+    J = cog.jacobian[:, robot.v_body_arm]
+    b = cog.acceleration - cog.drift
+    best = lsq_linear(J, b, bounds=(-qdd_max, qdd_max), tol=1e-14, method="bvls")
+    best_res = np.linalg.norm(J @ best.x - b)
+    # The QP's tie-break ρ‖x − x₁‖²/‖J‖²_F toward the analytic level-1 solution x₁ = J⁺b can raise the squared
+    # residual by at most ρ‖J‖²_F‖x* − x₁‖².
+    x_1 = TaskStack(robot.model, [cog], joints=BODY_ARM).solve(config).qdd_joints
+    slack = stack.regularization * np.sum(J * J) * np.sum((best.x - x_1) ** 2)
+    assert best_res**2 - 1e-9 <= sol.residuals[0] ** 2 <= best_res**2 + slack + 1e-9
+    assert best_res > 1.0  # the bound really is active
+
+
+def test_torque_bounds_active_on_the_panda(panda):
+    config = Configuration(panda, PANDA_HOME, np.zeros(panda.nv))
+    com = CoMTask(panda, kp=2e3, kd=50.0)
+    com.set_target(pin.centerOfMass(panda, panda.createData(), PANDA_HOME) + [0.05, 0.0, 0.0])
+    posture = PostureTask(panda, PANDA_ARM, kp=10.0, kd=5.0)
+    posture.set_target(PANDA_HOME[:7])
+    tau_max = np.array([87, 87, 87, 87, 12, 12, 12]) * 0.3
+    dyn = Dynamics(actuated=PANDA_ARM, tau_max=tau_max)
+    stack = TaskStack(panda, [com, posture], method="qp", joints=PANDA_ARM, dynamics=dyn)
+    sol = stack.solve(config)
+    # Torques from the equation of motion, computed independently with RNEA.
+    tau = pin.rnea(panda, panda.createData(), PANDA_HOME, np.zeros(panda.nv), sol.qdd)[:7]
+    np.testing.assert_allclose(sol.tau, tau, atol=1e-8)
+    assert np.all(np.abs(tau) <= tau_max + 1e-6)
+    assert sol.status is Status.DEGRADED
+    # The least primary residual under the torque bounds, computed independently.
+    data = panda.createData()
+    mass = pin.crba(panda, data, PANDA_HOME)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    h = pin.nonLinearEffects(panda, data, PANDA_HOME, np.zeros(panda.nv))
+    J, b = com.jacobian[:, :7], com.acceleration - com.drift
+    M7, h7 = mass[:7, :7], h[:7]
+    # With y = M₇x + h₇ the torque bounds are a box: bounded least squares in y.
+    Minv = np.linalg.inv(M7)
+    best = lsq_linear(J @ Minv, b + J @ Minv @ h7, bounds=(-tau_max, tau_max), method="bvls", tol=1e-14)
+    x_opt = Minv @ (best.x - h7)
+    best_res = np.linalg.norm(J @ x_opt - b)
+    x_1 = TaskStack(panda, [com], joints=PANDA_ARM).solve(config).qdd_joints  # the tie-break target (see above)
+    slack = stack.regularization * np.sum(J * J) * np.sum((x_opt - x_1) ** 2)
+    assert best_res**2 - 1e-8 <= sol.residuals[0] ** 2 <= best_res**2 + slack + 1e-8
+    assert best_res > 0.1  # really limited
+
+
+def test_underactuated_dynamics_keep_the_passive_joint_torque_free(robot):
+    config, cog, rrc = twmm_problem(robot)
+    dyn = Dynamics(actuated=ARM, tau_max=50.0, passive=("body",))
+    stack = TaskStack(robot.model, [cog, rrc], method="qp", joints=BODY_ARM, dynamics=dyn)
+    sol = stack.solve(config)
+    tau_full = pin.rnea(robot.model, robot.model.createData(), config.q, config.v, sol.qdd)
+    assert abs(tau_full[robot.joints["body"].idx_v]) < 1e-6  # the passive row of M q̈ + h = Sᵀτ
+    np.testing.assert_allclose(sol.tau, tau_full[robot.v_arm], atol=1e-8)
+
+
+def test_passive_joint_excluded_from_the_primary(robot):
+    config, _, rrc = twmm_problem(robot)
+    model = robot.model
+    cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=100.0, movable_joints=ARM, name="cog")
+    cog.set_target(robot.cog(np.array([0.05, 0.6, -0.9, 0.4])) + [0.01, 0.0])
+    posture = PostureTask(model, ("body",), kp=10.0)  # a lower level that may move θ0
+    posture.set_target([0.2])
+    for method in ("nullspace", "qp"):
+        sol = TaskStack(model, [cog, posture], method=method, joints=BODY_ARM).solve(config)
+        np.testing.assert_allclose(primary_error(cog, sol, config), 0.0, atol=1e-7)
+        # θ0 moves only through the posture level, without disturbing the primary.
+        assert abs(sol.qdd[robot.joints["body"].idx_v]) > 1e-3
+    only = TaskStack(model, [cog], joints=BODY_ARM).solve(config)
+    assert only.qdd[robot.joints["body"].idx_v] == 0.0
+    np.testing.assert_allclose(primary_error(cog, only, config), 0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("method", ["nullspace", "paper", "qp"])
+def test_singular_configuration_gives_a_finite_bounded_result(robot, method):
+    """Arm stretched upright: ∂G_z/∂θ = 0, the COG Jacobian has rank 1."""
+    for offset in (0.0, 1e-6, 1e-4):
+        th = np.array([offset, 0.0, 0.0, 0.0])
+        config, cog, rrc = twmm_problem(robot, th=th, dth=(0, 0, 0, 0))
+        cog.set_target(robot.cog(th) + [0.0, -0.05])  # straight down: infeasible at first order
+        sol = TaskStack(robot.model, [cog, rrc], method=method, joints=BODY_ARM).solve(config)
+        assert np.all(np.isfinite(sol.qdd))
+        assert np.abs(sol.qdd).max() < 1e4
+        assert np.linalg.matrix_rank(cog.jacobian, tol=1e-6) == 1 or offset > 0
+
+
+def test_closed_loop_panda_com_reaches_a_target_5cm_away(panda):
+    data = panda.createData()
+    q = PANDA_HOME.copy()
+    v = np.zeros(panda.nv)
+    target = pin.centerOfMass(panda, data, q) + [0.05, 0.0, 0.0]
+    config = Configuration(panda, q, v)
+    com = CoMTask(panda, kp=100.0, kd=20.0)
+    com.set_target(target)
+    posture = PostureTask(panda, PANDA_ARM, kp=25.0, kd=10.0)
+    posture.set_target(PANDA_HOME[:7])
+    damping = JointDampingTask(panda, PANDA_ARM, gain=2.0)
+    stack = TaskStack(panda, [com, Group([posture, damping])], joints=PANDA_ARM)
+    dt = 1e-3
+    for _ in range(2000):
+        sol = stack.solve(config)
+        v = v + dt * sol.qdd
+        q = q + dt * v
+        config.update(q, v)
+    assert np.linalg.norm(pin.centerOfMass(panda, data, q) - target) < 1e-3
+    # The posture held the null space: q is the closest posture to the reference with the COM on target.
+    res = minimize(
+        lambda x: np.sum((x - PANDA_HOME[:7]) ** 2),
+        q[:7],
+        constraints=[{"type": "eq", "fun": lambda x: pin.centerOfMass(panda, data, np.r_[x, 0, 0]) - target}],
+        method="SLSQP",
+        options={"ftol": 1e-14},
+    )
+    assert res.success
+    np.testing.assert_allclose(q[:7], res.x, atol=2e-3)
+
+
+def test_infeasible_constraints_fall_back_with_a_status(robot):
+    config, cog, rrc = twmm_problem(robot)
+    # Gravity needs a large θ̈0 of the passive joint; tiny acceleration bounds make M_p q̈ + h_p = 0 impossible.
+    dyn = Dynamics(actuated=ARM, passive=("body",))
+    stack = TaskStack(
+        robot.model, [cog, rrc], method="qp", joints=BODY_ARM, dynamics=dyn, limits=JointLimits(qdd_max=1e-3)
+    )
+    sol = stack.solve(config)
+    assert sol.status is Status.INFEASIBLE
+    assert "null-space solution clipped" in sol.message
+    assert np.all(np.abs(sol.qdd_joints) <= 1e-3 + 1e-12)
+    assert "infeasible" in stack.dump_status(sol)
+
+
+def test_dump_status_lists_levels_with_units(robot):
+    config, cog, rrc = twmm_problem(robot)
+    stack = TaskStack(robot.model, [cog, rrc], joints=BODY_ARM)
+    text = stack.dump_status(stack.solve(config))
+    assert "'cog'" in text and "m/s²" in text and "rad/s²" in text and "status solved" in text
+
+
+def test_bad_stack_inputs_raise_clear_errors(robot, panda):
+    model = robot.model
+    config, cog, rrc = twmm_problem(robot)
+    with pytest.raises(ValueError, match="method"):
+        TaskStack(model, [cog], method="magic")
+    with pytest.raises(ValueError, match="weights must have shape"):
+        TaskStack(model, [cog], joints=BODY_ARM, weights=[1.0, 2.0])
+    with pytest.raises(ValueError, match="weights must be positive"):
+        TaskStack(model, [cog], joints=BODY_ARM, weights=[1.0, 0.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="no joint named 'arm9'"):
+        TaskStack(model, [cog], joints=("body", "arm9"))
+    with pytest.raises(ValueError, match="not among the stack's joints"):
+        TaskStack(model, [cog, rrc], joints=ARM)  # rrc's zero row on 'body'
+    with pytest.raises(ValueError, match="appears twice"):
+        TaskStack(model, [cog, cog])
+    with pytest.raises(ValueError, match="different model"):
+        TaskStack(panda, [cog])
+    with pytest.raises(ValueError, match="qdd_other must be finite"):
+        TaskStack(model, [cog], joints=BODY_ARM).solve(config, qdd_other=np.full(model.nv, np.nan))
+    with pytest.raises(ValueError, match="different model"):
+        TaskStack(model, [cog], joints=BODY_ARM).solve(Configuration(panda))
+    with pytest.raises(ValueError, match="limits.qdd_max"):
+        TaskStack(model, [cog], joints=BODY_ARM, method="qp", limits=JointLimits(qdd_max=[1.0, np.nan, 1.0, 1.0]))
+    with pytest.raises(ValueError, match="dynamics.actuated"):
+        TaskStack(model, [cog], joints=BODY_ARM, method="qp", dynamics=Dynamics(actuated=("motor",)))

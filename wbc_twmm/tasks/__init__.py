@@ -1,0 +1,35 @@
+"""Tasks over any Pinocchio model: centre of mass, posture, joint damping, resonance ratio control (eq 32-37).
+
+Typical use::
+
+    config = Configuration(model)
+    com = CoMTask(model, axes="xz", kp=100.0, kd=20.0)
+    com.set_target([0.1, 0.4])
+    config.update(q, v)
+    com.update(config)          # a TaskStack does this for its tasks
+    A, b = com.constraint()     # J·q̈ = ẍ_des − J̇·v
+"""
+
+from .base import JointSpaceTask, Task, TaskTargetError
+from .com import CoMTask
+from .configuration import Configuration
+from .joint_tasks import JointDampingTask, PostureTask, ResonanceRatioTask
+from .joints import JointSubset
+from .limits import Dynamics, JointLimits
+from .robots import example_robot_data_share, load_panda
+
+__all__ = [
+    "CoMTask",
+    "Configuration",
+    "Dynamics",
+    "JointDampingTask",
+    "JointLimits",
+    "JointSpaceTask",
+    "JointSubset",
+    "PostureTask",
+    "ResonanceRatioTask",
+    "Task",
+    "TaskTargetError",
+    "example_robot_data_share",
+    "load_panda",
+]

@@ -1,0 +1,67 @@
+"""Weighted, damped pseudo-inverse J⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹ (eq 30, with the paper's typo corrected).
+
+The paper prints J⁺ = W⁻¹(JᵀJW⁻¹Jᵀ)⁻¹, which is not even dimensionally consistent; the weighted minimum-norm
+inverse is W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹: among the solutions of J·q̈ = b it gives the one of least q̈ᵀWq̈.
+
+Near a singularity the inverse is damped, per singular value σ of J·W^(-1/2): directions with σ ≥ ε are inverted
+exactly, directions with σ < ε get σ/(σ² + λ²) with λ² = λ_max²·(1 − σ²/ε²) (variable damping, Nakamura), and
+directions with σ² below a rank tolerance (structural zeros, e.g. after a null-space projection) are dropped. The
+result is bounded by about 1/λ_max whatever J.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+RANK_TOLERANCE = 1e-11
+"""Eigenvalues of J·W⁻¹·Jᵀ below this fraction of the largest (or of 1) are structural zeros."""
+
+
+def weighted_pinv(
+    jac: np.ndarray, w_inv: np.ndarray | None, damping: float, threshold: float, exact: bool = False
+) -> tuple[np.ndarray, bool]:
+    """Weighted pseudo-inverse of ``jac`` with variable damping.
+
+    Args:
+        jac: J, shape (m, n).
+        w_inv: diagonal of W⁻¹, shape (n,) (zero entries forbid those columns); ``None`` for W = I.
+        damping: λ_max, the damping at σ = 0 [units of σ].
+        threshold: ε, the singular value below which damping starts [units of σ]; ``damping <= threshold``.
+        exact: no damping (rank-truncated inverse only), e.g. to build a null-space projector.
+
+    Returns:
+        (J⁺ of shape (n, m), whether any direction was damped).
+    """
+    jw = jac if w_inv is None else jac * w_inv
+    gram = jw @ jac.T
+    m = gram.shape[0]
+    eps2 = threshold * threshold
+    if m == 1:
+        g = float(gram[0, 0])
+        if g >= eps2:
+            return jw.T / g, False
+        return _scaled(jw.T, g, damping, eps2, exact)
+    if m == 2:
+        (a, b), (_, c) = gram.tolist()
+        half_gap = math.hypot(0.5 * (a - c), b)
+        if 0.5 * (a + c) - half_gap >= eps2:
+            det = a * c - b * b
+            return jw.T @ np.array([[c / det, -b / det], [-b / det, a / det]]), False
+    lam, vec = np.linalg.eigh(gram)
+    top = max(float(lam[-1]), 1.0)
+    keep = lam > RANK_TOLERANCE * top
+    small = keep & (lam < eps2) & (not exact)
+    lam_safe = np.where(keep, lam, 1.0)
+    denom = lam_safe + np.where(small, damping * damping * (1.0 - lam_safe / eps2), 0.0)
+    factor = np.where(keep, 1.0 / denom, 0.0)
+    return jw.T @ ((vec * factor) @ vec.T), bool(small.any())
+
+
+def _scaled(jw_t: np.ndarray, g: float, damping: float, eps2: float, exact: bool) -> tuple[np.ndarray, bool]:
+    if g <= RANK_TOLERANCE * max(g, 1.0):
+        return np.zeros_like(jw_t), False
+    if exact:
+        return jw_t / g, False
+    return jw_t / (g + damping * damping * (1.0 - g / eps2)), True
