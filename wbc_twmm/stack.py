@@ -531,7 +531,7 @@ class TaskStack:
                 err = float(np.sqrt(task.error @ task.error))
                 lines.append(
                     f"    {type(task).__name__:<20} {task.name!r:<12} dim {task.dim}  weight {task.weight:g}"
-                    f"  |error| {err:.3e} {task.unit}  (residual unit {task.unit}/s²)"
+                    f"  |error| {err:.3e} {task.unit}  (residual in {task.acceleration_unit})"
                 )
         if solution is not None:
             lines.append(f"  status {solution.status.value}: {solution.message}")

@@ -39,6 +39,7 @@ class Task(abc.ABC):
     """
 
     unit: str = ""
+    acceleration_unit: str = ""
 
     def __init__(
         self,
@@ -58,6 +59,7 @@ class Task(abc.ABC):
         self.kd = gain_vector(f"{self.name}.kd", kd, dim)
         self.weight = positive(f"{self.name}.weight", weight)
         self.movable_joints = as_subset(model, movable_joints, f"{self.name}.movable_joints")
+        self.acceleration_unit = self.acceleration_unit or f"{self.unit}/s²"
         self.error = np.zeros(dim)
         self.error_rate = np.zeros(dim)
         self.jacobian = np.zeros((dim, model.nv))

@@ -74,6 +74,7 @@ class JointDampingTask(JointSpaceTask):
     """
 
     unit = "rad/s"
+    acceleration_unit = "rad/s²"
 
     def __init__(
         self,

@@ -1,0 +1,146 @@
+"""Median microseconds per task-stack tick (Configuration.update + TaskStack.solve), per method.
+
+Robots: the two-wheel mobile manipulator (COG task over θ0..θ3 relative to the axle + resonance ratio task on the
+arm, eq 31-37) and the Panda of example-robot-data (whole-body COM task + posture task on the 7 arm joints).
+Each tick gets a new state from a slowly varying trajectory, so the warm-started QPs do real iterations.
+
+pink's ``solve_ik`` (velocity IK with proxqp) is timed on the Panda COM + posture problem for comparison if pink is
+importable. It is not a dependency of wbc_twmm; install it aside, without touching the project's environment:
+
+    python -m pip install --no-deps --target /work/pinkpkg pin-pink
+
+Run: ``python bench/stack_tick.py [--ticks N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from wbc_twmm import load_robot
+from wbc_twmm.stack import METHODS, TaskStack
+from wbc_twmm.tasks import CoMTask, Configuration, PostureTask, ResonanceRatioTask, load_panda
+
+PINK_DIR = Path("/work/pinkpkg")
+PANDA_ARM = tuple(f"panda_joint{i}" for i in range(1, 8))
+PANDA_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, 0.0])
+
+
+def median_us(fn, states: list[tuple[np.ndarray, np.ndarray]], ticks: int) -> float:
+    times = []
+    for k in range(ticks):
+        q, v = states[k % len(states)]
+        t0 = time.perf_counter_ns()
+        fn(q, v)
+        times.append(time.perf_counter_ns() - t0)
+    return statistics.median(times[ticks // 10 :]) / 1e3  # drop the first tenth (first QP init, caches)
+
+
+def twmm_case():
+    robot = load_robot()
+    model = robot.model
+    joints = ("body", "arm1", "arm2", "arm3")
+    q4 = np.array([0.02, 0.6, -0.9, 0.4])
+    cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=400.0, kd=40.0, name="cog")
+    cog.set_target(robot.cog(q4))
+    rrc = ResonanceRatioTask(model, joints[1:], kpn=225.0, kvn=30.0, kr=0.05, zero_joints=("body",))
+    rrc.set_target(q4[1:])
+    rrc.set_reaction_torque([0.3, -0.1, 0.05])
+    t = np.linspace(0.0, 2.0 * np.pi, 400)
+    states = []
+    for tk in t:
+        q = robot.configuration(q4 + 0.05 * np.sin(tk + np.arange(4)))
+        v = np.zeros(model.nv)
+        v[robot.v_body_arm] = 0.05 * np.cos(tk + np.arange(4))
+        states.append((q, v))
+    return model, joints, [cog, rrc], states
+
+
+def panda_case():
+    model = load_panda()
+    com = CoMTask(model, kp=100.0, kd=20.0, name="com")
+    data = model.createData()
+    com.set_target(pin.centerOfMass(model, data, PANDA_HOME) + np.array([0.05, 0.0, 0.0]))
+    posture = PostureTask(model, PANDA_ARM, kp=10.0, kd=6.0)
+    posture.set_target(PANDA_HOME[:7])
+    t = np.linspace(0.0, 2.0 * np.pi, 400)
+    states = [
+        (PANDA_HOME + 0.05 * np.sin(tk + np.arange(9)) * (np.arange(9) < 7), 0.05 * np.cos(tk + np.arange(9)))
+        for tk in t
+    ]
+    return model, PANDA_ARM, [com, posture], states
+
+
+def time_stack(case, method: str, ticks: int) -> float:
+    model, joints, levels, states = case
+    config = Configuration(model)
+    stack = TaskStack(model, levels, method=method, joints=joints)
+
+    def tick(q, v):
+        config.update(q, v)
+        stack.solve(config)
+
+    return median_us(tick, states, ticks)
+
+
+def time_pink(ticks: int) -> tuple[float | None, str]:
+    if PINK_DIR.is_dir() and str(PINK_DIR) not in sys.path:
+        sys.path.append(str(PINK_DIR))
+    if importlib.util.find_spec("pink") is None:
+        return None, f"pink not installed: python -m pip install --no-deps --target {PINK_DIR} pin-pink"
+    import pink
+    from pink.tasks import ComTask
+    from pink.tasks import PostureTask as PinkPosture
+
+    model = load_panda()
+    data = model.createData()
+    conf = pink.Configuration(model, data, PANDA_HOME.copy())
+    com = ComTask(cost=1.0)
+    com.set_target(pin.centerOfMass(model, data, PANDA_HOME) + np.array([0.05, 0.0, 0.0]))
+    posture = PinkPosture(cost=1e-3)
+    posture.set_target(PANDA_HOME.copy())
+    states = [(PANDA_HOME + 0.05 * np.sin(tk + np.arange(9)) * (np.arange(9) < 7), None) for tk in range(400)]
+
+    failures = []
+
+    def tick(q, _v):
+        conf.update(q)
+        try:
+            pink.solve_ik(conf, [com, posture], 1e-3, solver="proxqp", safety_break=False)
+        except pink.exceptions.NoSolutionFound:
+            failures.append(q)
+
+    us = median_us(tick, states, ticks)
+    note = f", {len(failures)} ticks without solution" if failures else ""
+    return us, f"pink {pink.__version__} solve_ik (proxqp), COM + posture, Panda{note}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--ticks", type=int, default=5000)
+    args = parser.parse_args()
+    cases = {"two-wheel (COG + RRC)": twmm_case(), "panda (COM + posture)": panda_case()}
+    results = {name: {m: time_stack(case, m, args.ticks) for m in METHODS} for name, case in cases.items()}
+    header = f"{'robot / tasks':<24}" + "".join(f"{m:>13}" for m in METHODS)
+    print("median µs per tick (Configuration.update + TaskStack.solve)")
+    print(header)
+    for name, row in results.items():
+        print(f"{name:<24}" + "".join(f"{row[m]:>13.1f}" for m in METHODS))
+    pink_us, label = time_pink(args.ticks)
+    if pink_us is None:
+        print(label)
+    else:
+        ours = results["panda (COM + posture)"]
+        print(f"{label}: {pink_us:.1f} µs")
+        print("pink / ours on the Panda: " + ", ".join(f"{m} x{pink_us / ours[m]:.1f}" for m in METHODS))
+
+
+if __name__ == "__main__":
+    main()
