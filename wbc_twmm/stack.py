@@ -281,6 +281,8 @@ class TaskStack:
         self._dyn_data = model.createData() if dynamics is not None else None
         self._others = np.setdiff1d(np.arange(model.nv), self.joints.idx_v)
         self._qps: list[WarmQP] | None = None
+        self._reg_w = self.regularization * self.weights / float(np.mean(self.weights))
+        self._reg_h = np.diag(self._reg_w)
         self._checked_model: int | None = id(model)
         self.last_solution: StackSolution | None = None
         self._generation = 0
@@ -450,14 +452,14 @@ class TaskStack:
             if relaxed.any():
                 names = [self.joints.names[i] for i in np.flatnonzero(relaxed)] if len(self.joints) == n else relaxed
                 notes.append(f"position/velocity limits unreachable within the acceleration bounds on {names}")
-        reg_w = self.regularization * self.weights / float(np.mean(self.weights))
+        reg_w = self._reg_w
         if self.method == "qp-weighted":
             for level in self.levels:
                 level.damped = False
             A_all = np.vstack([lv.A for lv in self.levels])
             b_all = np.concatenate([lv.b for lv in self.levels])
             scale = _objective_scale(A_all)
-            H = (A_all.T @ A_all) / scale + np.diag(reg_w)
+            H = (A_all.T @ A_all) / scale + self._reg_h
             eq = eq_dyn if eq_dyn is not None else (None, None)
             x, ok, name = self._qps[0].solve(H, -(A_all.T @ b_all) / scale, *eq, C, lo, hi, lb, ub)
             if not ok:
@@ -471,7 +473,7 @@ class TaskStack:
         status = Status.SOLVED
         for k, (level, qp) in enumerate(zip(self.levels, self._qps, strict=True)):
             scale = _objective_scale(level.A)
-            H = (level.A.T @ level.A) / scale + np.diag(reg_w)
+            H = (level.A.T @ level.A) / scale + self._reg_h
             g = -(level.A.T @ level.b) / scale - reg_w * targets[k]
             blocks = [lv.A for lv in self.levels[:k]]
             values = [lv.A @ x_prev for lv in self.levels[:k]]
@@ -481,8 +483,10 @@ class TaskStack:
             if eq_dyn is not None:
                 blocks.append(eq_dyn[0])
                 values.append(eq_dyn[1])
-            A_eq = np.vstack(blocks) if blocks else None
-            b_eq = np.concatenate(values) if values else None
+            if len(blocks) > 1:
+                A_eq, b_eq = np.vstack(blocks), np.concatenate(values)
+            else:
+                A_eq, b_eq = (blocks[0], values[0]) if blocks else (None, None)
             x, ok, name = qp.solve(H, g, A_eq, b_eq, C, lo, hi, lb, ub)
             if not ok:
                 if k == 0:
@@ -540,7 +544,8 @@ class TaskStack:
 
 def _objective_scale(A: np.ndarray) -> float:
     """‖A‖_F², so that each QP's Hessian is of order one and its tolerance is relative."""
-    return max(float(np.einsum("ij,ij->", A, A)), 1e-12)
+    flat = A.ravel()
+    return max(float(flat @ flat), 1e-12)
 
 
 def _positive_vector(field: str, value: float | Sequence[float] | np.ndarray, size: int) -> np.ndarray:
