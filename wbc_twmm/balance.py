@@ -24,6 +24,50 @@ from .gains import Gains
 from .model import TwmmRobot
 
 
+def _rolling_rows(robot: TwmmRobot, q_body_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, rolling, body): the rigid mass matrix at the pose, the velocity of θ̇w = 1 with x = R·θw, e_body."""
+    model = robot.model
+    mass = pin.crba(model, robot.data, robot.configuration(np.asarray(q_body_arm, dtype=float)))
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    j = robot.joints
+    rolling = np.zeros(model.nv)
+    rolling[j["base_x"].idx_v] = robot.params.wheel_radius
+    rolling[j["wheel"].idx_v] = 1.0
+    body = np.zeros(model.nv)
+    body[j["body"].idx_v] = 1.0
+    return mass, rolling, body
+
+
+def wheel_motor_inertia(robot: TwmmRobot, q_body_arm: np.ndarray) -> float:
+    """Inertia the wheel motor drives, in its own (wheel-relative-to-body) angle, at high frequency [kg·m²].
+
+    The motor's torque acts +τ on the wheel and −τ on the body. Under the rolling constraint the reduced inertia
+    of (θw, θ0, θ1, θ2, θ3) is M_r; with u = e_w − e_0, the motor's angle θw − θ0 accelerates by uᵀ·M_r⁻¹·u·τ.
+    The arm joints are left free: above the arm's resonances (15-70 rad/s) the flexible joints pass no torque, so
+    this is the smallest inertia the motor meets, the safe nominal inertia of its DOB (a larger one makes the
+    acceleration loop over-correct: ``docs/controller.md``, the closed-loop certificate).
+    """
+    mass, rolling, body = _rolling_rows(robot, q_body_arm)
+    basis = np.column_stack([rolling, body, *(np.eye(robot.model.nv)[i] for i in robot.v_arm)])
+    reduced_inverse = np.linalg.inv(basis.T @ mass @ basis)
+    u = np.zeros(basis.shape[1])
+    u[0], u[1] = 1.0, -1.0
+    return float(1.0 / (u @ reduced_inverse @ u))
+
+
+def cog_lean_per_acceleration(robot: TwmmRobot, q_body_arm: np.ndarray) -> float:
+    """G_x offset that lets the robot accelerate at ẍ with every upper-body angle steady [m per m/s²].
+
+    The τ-free sum of the wheel and body rows (see :func:`interaction_coefficients`) at rest with θ̈0 = q̈a = 0
+    reads c_w·ẍ/R + g_0 = 0, and the body row's gravity term is g_0 = −M·g·G_x (M: body + arm mass). Hence
+    G_x = c_w·ẍ/(R·M·g): the COG must lead the axle, as a cyclist leans into an acceleration.
+    """
+    mass, rolling, body = _rolling_rows(robot, q_body_arm)
+    c_w = (rolling + body) @ mass @ rolling
+    upper = robot.upper_mass
+    return float(c_w / (robot.params.wheel_radius * upper * robot.params.gravity))
+
+
 def interaction_coefficients(robot: TwmmRobot, q_body_arm: np.ndarray) -> np.ndarray:
     """Wheel acceleration per unit arm acceleration that leaves the body's acceleration unchanged [rad/rad].
 
@@ -39,14 +83,8 @@ def interaction_coefficients(robot: TwmmRobot, q_body_arm: np.ndarray) -> np.nda
     Returns:
         −c_a/c_w, shape (3,).
     """
-    model = robot.model
-    mass = pin.crba(model, robot.data, robot.configuration(np.asarray(q_body_arm, dtype=float)))
-    mass = np.triu(mass) + np.triu(mass, 1).T
-    j = robot.joints
-    rolling = np.zeros(model.nv)  # θ̇w = 1 with x = R·θw
-    rolling[j["base_x"].idx_v] = robot.params.wheel_radius
-    rolling[j["wheel"].idx_v] = 1.0
-    summed_row = rolling @ mass + mass[j["body"].idx_v]  # wheel row (projected on the rolling) + body row
+    mass, rolling, body = _rolling_rows(robot, q_body_arm)
+    summed_row = (rolling + body) @ mass  # wheel row (projected on the rolling) + body row
     return -summed_row[robot.v_arm] / (summed_row @ rolling)
 
 
@@ -64,15 +102,18 @@ class DriveProfile:
         if not (math.isfinite(self.duration) and self.duration > 0.0):
             raise ValueError(f"DriveProfile.duration must be positive, got {self.duration!r}")
 
-    def sample(self, t: float) -> tuple[float, float, float]:
-        """(x [m], ẋ [m/s], ẍ [m/s²]) of the command at time ``t``."""
+    def sample(self, t: float) -> tuple[float, float, float, float]:
+        """(x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) of the command at time ``t``."""
         s = min(max((t - self.start) / self.duration, 0.0), 1.0)
         if s <= 0.0 or s >= 1.0:
-            return self.distance * s, 0.0, 0.0
+            return self.distance * s, 0.0, 0.0, 0.0
+        T = self.duration
         shape = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
-        rate = 30.0 * s**2 * (1.0 - s) ** 2 / self.duration
-        acceleration = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / self.duration**2
-        return self.distance * shape, self.distance * rate, self.distance * acceleration
+        rate = 30.0 * s**2 * (1.0 - s) ** 2 / T
+        acceleration = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / T**2
+        jerk = 60.0 * (1.0 - 6.0 * s + 6.0 * s**2) / T**3
+        d = self.distance
+        return d * shape, d * rate, d * acceleration, d * jerk
 
     @property
     def end(self) -> float:
@@ -104,13 +145,21 @@ class WheelStabiliser:
         """Start the integrated command (eq 43) at the wheel's present state."""
         self.angle_command, self.rate_command = wheel_angle, wheel_rate
 
+    def state_vector(self) -> np.ndarray:
+        """The integrated command (θw_cmd [rad], θ̇w_cmd [rad/s]) of eq 43."""
+        return np.array([self.angle_command, self.rate_command])
+
+    def load_state_vector(self, state: np.ndarray) -> None:
+        """Restore a :meth:`state_vector`."""
+        self.angle_command, self.rate_command = float(state[0]), float(state[1])
+
     def update(
         self,
         body_angle: float,
         body_rate: float,
         wheel_angle: float,
         wheel_rate: float,
-        drive: tuple[float, float, float],
+        drive: tuple[float, float, float, float],
         arm_acceleration: np.ndarray,
     ) -> float:
         """One control tick: the wheel acceleration reference θ̈w_ref [rad/s²].
@@ -120,11 +169,11 @@ class WheelStabiliser:
             body_rate: θ̇0 [rad/s] (gyro).
             wheel_angle: absolute θw [rad].
             wheel_rate: absolute θ̇w [rad/s].
-            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²]) of the drive profile.
+            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
             arm_acceleration: the arm's acceleration references (θ̈1..θ̈3) [rad/s²] of this tick.
         """
         g, radius = self.gains, self.radius
-        x_cmd, v_cmd, a_cmd = drive
+        x_cmd, v_cmd, a_cmd, _ = drive
         balance = (
             g.kpd * (body_angle - self.body_angle_command)
             + g.kvd * body_rate

@@ -83,7 +83,28 @@ def _size(value: float | np.ndarray) -> int:
     return 1 if array.ndim == 0 else array.shape[0]
 
 
-class PseudoDifferentiator:
+class _Stateful:
+    """Exposes the dynamic state (the arrays named in ``_state_fields``) as one flat vector.
+
+    Used to linearise a closed loop numerically (:mod:`wbc_twmm.certificate`); not needed to run the observers.
+    """
+
+    _state_fields: tuple[str, ...] = ()
+
+    def state_vector(self) -> np.ndarray:
+        """The observer's internal state, concatenated (a copy)."""
+        return np.concatenate([getattr(self, name) for name in self._state_fields])
+
+    def load_state_vector(self, state: np.ndarray) -> None:
+        """Overwrite the internal state with a vector of :meth:`state_vector`'s layout."""
+        start = 0
+        for name in self._state_fields:
+            array = getattr(self, name)
+            array[:] = state[start : start + array.size]
+            start += array.size
+
+
+class PseudoDifferentiator(_Stateful):
     """Velocity from sampled angles: g·s/(s+g), Tustin-discretised (see the module docstring).
 
     Args:
@@ -94,6 +115,8 @@ class PseudoDifferentiator:
     Raises:
         ValueError: non-positive period or cutoff, or a cutoff at or above the Nyquist frequency.
     """
+
+    _state_fields = ("_previous", "_velocity")
 
     def __init__(
         self, cutoff: float | np.ndarray = DEFAULT_DIFFERENTIATOR_CUTOFF, period: float = DEFAULT_PERIOD, size: int = 1
@@ -142,7 +165,7 @@ class PseudoDifferentiator:
         return self._velocity.copy()
 
 
-class DisturbanceObserver:
+class DisturbanceObserver(_Stateful):
     """Disturbance observer of eq 21-23: τ̂dis = g/(s+g)·(Ktn·I − Mn·θ̈) [N·m], per joint.
 
     Discretisation: zero-order-hold-exact low-pass of the interval-mean disturbance (module docstring).
@@ -156,6 +179,8 @@ class DisturbanceObserver:
     Raises:
         ValueError: a non-positive inertia, torque constant, cutoff or period, or a cutoff above Nyquist.
     """
+
+    _state_fields = ("_estimate", "_velocity")
 
     def __init__(
         self,
@@ -225,6 +250,8 @@ class ReactionTorqueObserver(DisturbanceObserver):
         cutoff: g_reac [rad/s], below π/period.
         period: sampling period Ts [s].
     """
+
+    _state_fields = ("_estimate", "_velocity", "_known_previous")
 
     def __init__(
         self,

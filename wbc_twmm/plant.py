@@ -373,6 +373,18 @@ class Plant:
         force[4] = moment
         self.contact = _ContactState(fx, fz, slip_weighted / fz if fz > 0.0 else 0.0, depth_max)
 
+    def state_vector(self) -> np.ndarray:
+        """The plant's dynamic state: [q, θm, v, θ̇m, latched arm currents, latched wheel current] (a copy)."""
+        return np.concatenate([self._state[:-1], self._arm_current, [self._wheel_current]])
+
+    def load_state_vector(self, state: np.ndarray) -> None:
+        """Restore a :meth:`state_vector` (the latched currents are re-applied, so they saturate as usual)."""
+        n = self._state.size - 1
+        self._state[:n] = state[:n]
+        self._last_command = None
+        self.apply(Command(np.array(state[n : n + 3]), float(state[n + 3])))
+        self._contact_force(self.q.tolist(), self.v.tolist())
+
     # -- sensors ---------------------------------------------------------------------------------------------
     def measure(self) -> Measurement:
         """What the sensors give now: encoders, inclinometer, gyro, currents (nothing else)."""
@@ -406,7 +418,9 @@ class Plant:
         robot = self.robot
         q_ba = self.q[robot.q_body_arm].copy()
         arm = self._arm
-        spring = self._stiffness * (self.motor_angle - self.q[arm]) + self._damping * (self.motor_velocity - self.v[arm])
+        spring = self._stiffness * (self.motor_angle - self.q[arm]) + self._damping * (
+            self.motor_velocity - self.v[arm]
+        )
         bias = pin.nonLinearEffects(self._model, self._data, self.q, self.v)
         return GroundTruth(
             t=self.t,

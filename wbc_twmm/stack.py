@@ -522,6 +522,27 @@ class TaskStack:
         return notes
 
     # -- reporting ----------------------------------------------------------------------------------------------
+    def set_acceleration_bounds(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Replace the acceleration bounds for the next solves, e.g. motor current limits mapped each tick.
+
+        Args:
+            lower: q̈ lower bounds over the stack's joints [rad/s²] (``-inf`` for none).
+            upper: q̈ upper bounds [rad/s²] (``inf`` for none).
+
+        Raises:
+            ValueError: the stack was built without ``limits``, wrong sizes, NaN, or lower > upper.
+        """
+        if self._limits is None:
+            raise ValueError("set_acceleration_bounds: build the stack with limits=JointLimits(...) first")
+        lower = np.asarray(lower, dtype=float)
+        upper = np.asarray(upper, dtype=float)
+        if lower.shape != (self.n,) or upper.shape != (self.n,):
+            raise ValueError(f"acceleration bounds must have shape ({self.n},)")
+        if np.isnan(lower).any() or np.isnan(upper).any() or (lower > upper).any():
+            raise ValueError(f"acceleration bounds must be ordered numbers, got {lower} .. {upper}")
+        self._limits.qdd_lo[:] = lower
+        self._limits.qdd_hi[:] = upper
+
     def dump_status(self, solution: StackSolution | None = None) -> str:
         """A readable table: each level's tasks, weight, error and residual with units, then the status."""
         solution = solution or self.last_solution

@@ -1,0 +1,131 @@
+"""Closed-loop certificate: eigenvalues of plant + controller linearised about the upright pose.
+
+The closed loop is a discrete-time map over one control period: x[k+1] = F(x[k]), with x the plant's state
+(link and motor positions and velocities, the latched currents) and the controller's (observer states, the
+wheel's integrated command). :func:`closed_loop_eigenvalues` runs the real ``Plant.step`` and
+``WholeBodyController.update`` (sensor quantisation off). It starts from the plant's static pose with the motors
+holding the springs' preload, lets the observers converge on that frozen measurement, then solves F(x*) = x* by
+Newton steps (least squares: the loop has neutral directions, e.g. where the robot stands along the floor) and
+differentiates F at x* by central finite differences. The loop is stable when every eigenvalue of ∂F/∂x lies
+inside the unit circle (eigenvalues on it are neutral modes, counted as ``marginal``); the continuous-time
+equivalents s = ln(z)/Ts are reported too. Linearising at a settled *simulated* state would not do: an unstable
+loop saturates its currents, and the saturation hides the instability from the derivative.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import WholeBodyController
+from .model import TwmmRobot
+from .plant import Command, Plant, SensorParams
+
+
+class UnstableGainsWarning(UserWarning):
+    """The closed-loop certificate found an eigenvalue outside the unit circle."""
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Result of :func:`closed_loop_eigenvalues`.
+
+    Attributes:
+        eigenvalues: discrete-time eigenvalues z of ∂F/∂x, sorted by decreasing modulus.
+        continuous: s = ln(z)/Ts [1/s] in the same order.
+        spectral_radius: max |z|.
+        stable: no |z| exceeds 1 + tolerance.
+        marginal: eigenvalues with |z| within ``tolerance`` of 1 (neutral modes: e.g. the wheel's creep against
+            the floor, or the robot's position when no drive-position feedback is used).
+        equilibrium_residual: ‖F(x*) − x*‖∞ at the equilibrium used.
+    """
+
+    eigenvalues: np.ndarray
+    continuous: np.ndarray
+    spectral_radius: float
+    stable: bool
+    marginal: int
+    equilibrium_residual: float
+
+
+def closed_loop_eigenvalues(
+    make_controller: Callable[[TwmmRobot], WholeBodyController],
+    plant_robot: TwmmRobot,
+    tolerance: float = 1e-6,
+    newton_steps: int = 6,
+) -> Certificate:
+    """Linearise plant + controller numerically through their real step functions.
+
+    Args:
+        make_controller: builds the controller to check from the plant's model, e.g.
+            ``lambda r: WholeBodyController(nominal_robot)``; it must not drive (``drive=None``) so that an
+            equilibrium exists.
+        plant_robot: the plant's model (the "true" robot).
+        tolerance: |z| − 1 below which an eigenvalue counts as marginal rather than unstable.
+        newton_steps: at most this many Newton steps toward the equilibrium.
+    """
+    plant = Plant(plant_robot, sensors=SensorParams(motor_encoder_resolution=0.0, wheel_encoder_resolution=0.0))
+    controller = make_controller(plant_robot)
+    if controller.drive is not None:
+        raise ValueError("the certificate linearises about standing still: build the controller with drive=None")
+    substeps = round(controller.gains.period / plant.dt)
+    holding = plant.truth().spring_torque / np.array([a.torque_constant for a in plant_robot.params.arm])
+    plant.apply(Command(holding, 0.0))
+    frozen = plant.measure()
+    for _ in range(200):  # the observers converge on the static measurement
+        controller.update(frozen)
+    controller.reset_wheel_command(frozen)  # its integrators drifted on the frozen measurement
+    n_plant = plant.state_vector().size
+
+    def state() -> np.ndarray:
+        return np.concatenate([plant.state_vector(), controller.state_vector()])
+
+    def load(x: np.ndarray) -> None:
+        plant.load_state_vector(x[:n_plant])
+        controller.load_state_vector(x[n_plant:])
+
+    def F(x: np.ndarray) -> np.ndarray:
+        load(x)
+        command = controller.update(plant.measure())
+        for _ in range(substeps):
+            plant.step(command)
+        return state()
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        steps = 1e-6 * np.maximum(1.0, np.abs(x))
+        result = np.empty((x.size, x.size))
+        for i, h in enumerate(steps):
+            plus, minus = x.copy(), x.copy()
+            plus[i] += h
+            minus[i] -= h
+            result[:, i] = (F(plus) - F(minus)) / (2 * h)
+        return result
+
+    x = state()
+    identity = np.eye(x.size)
+    for _ in range(newton_steps):
+        residual = F(x) - x
+        if np.max(np.abs(residual)) < 1e-10:
+            break
+        x = x + np.linalg.lstsq(jacobian(x) - identity, -residual, rcond=1e-10)[0]
+    residual = float(np.max(np.abs(F(x) - x)))
+    z = np.linalg.eigvals(jacobian(x))
+    load(x)
+    z = z[np.argsort(-np.abs(z))]
+    s = np.log(z.astype(complex)) / controller.gains.period
+    marginal = int(np.sum(np.abs(np.abs(z) - 1.0) <= tolerance))
+    stable = bool(np.all(np.abs(z) < 1.0 + tolerance))
+    return Certificate(z, s, float(np.abs(z[0])), stable, marginal, residual)
+
+
+def warn_if_unstable(certificate: Certificate, label: str) -> None:
+    """Warn (:class:`UnstableGainsWarning`) when a certificate found the loop unstable."""
+    if not certificate.stable:
+        warnings.warn(
+            f"{label}: the linearised closed loop is unstable (spectral radius {certificate.spectral_radius:.4f})",
+            UnstableGainsWarning,
+            stacklevel=2,
+        )

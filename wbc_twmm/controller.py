@@ -1,0 +1,243 @@
+"""The whole-body controller of the paper (Section V, eq 31-47), reading sensors only.
+
+One tick, every control period Ts (1 ms by default), from a :class:`~wbc_twmm.plant.Measurement`:
+
+1. velocities from pseudo-differentiators: arm motor rates from the encoders, the wheel's rate relative to the
+   body from its encoder; the body rate comes from the gyro, and the absolute wheel angle and rate are the
+   encoder's plus the body's (the wheel motor sits in the body);
+2. a DOB per motor (eq 21-23) for acceleration control, and an RTOB per arm joint (eq 24-25) whose known torque
+   τint is the nominal rigid model's gravity + Coriolis/centrifugal torque at the measured angles;
+3. the task stack over q = (θ0, θ1, θ2, θ3) with the measured (motor-side) angles, as the paper does: primary
+   the COG (G_x, G_z) by eq 33 with the weighted pseudo-inverse of eq 30, null space eq 35-37
+   (q̈null⁰ = 0, PD on the arm joints minus K_r·τ̂reac); the method is ``"paper"`` (eq 31), ``"nullspace"``
+   (eq 29's projection) or ``"qp"`` (the same hierarchy as QPs, with the motor current limits as
+   acceleration bounds). The passive joint's row of the solution is not realised: its acceleration is what the
+   wheel makes of it;
+4. the wheel stabiliser (eq 38-47, :mod:`wbc_twmm.balance`) gives the wheel's acceleration reference;
+5. acceleration control: current = (Mn·q̈ref + τ̂dis)/Ktn per motor, saturated at the current limit.
+
+``rrc=False`` is the paper's baseline: the same controller with K_r = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .balance import (
+    DriveProfile,
+    WheelStabiliser,
+    cog_lean_per_acceleration,
+    interaction_coefficients,
+    wheel_motor_inertia,
+)
+from .gains import Gains, designed
+from .model import BODY_ARM_JOINTS, TwmmRobot
+from .observers import DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
+from .params import ARM_JOINTS
+from .plant import Command, Measurement
+from .stack import TaskStack
+from .tasks import CoMTask, Configuration, JointLimits, ResonanceRatioTask
+
+METHODS = ("paper", "nullspace", "qp")
+"""Stack methods the controller offers."""
+
+
+class SensorFault(ValueError):
+    """A measurement the controller cannot use (a non-finite value); the message names the channel."""
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """What the controller computed in its last tick (for logs and plots).
+
+    Attributes:
+        cog_measured: COG (G_x, G_z) from the measured angles [m].
+        cog_command: COG command [m].
+        tau_reac: RTOB estimates τ̂reac per arm joint [N·m].
+        qdd_ref: acceleration references (θ̈0..θ̈3) from the stack [rad/s²] (θ̈0 is not realised).
+        wheel_acc_ref: wheel acceleration reference [rad/s²].
+        x_cmd: drive position command [m].
+        x_wheel: measured wheel position R·θw [m].
+        stack_status: the stack's status word.
+    """
+
+    cog_measured: np.ndarray
+    cog_command: np.ndarray
+    tau_reac: np.ndarray
+    qdd_ref: np.ndarray
+    wheel_acc_ref: float
+    x_cmd: float
+    x_wheel: float
+    stack_status: str
+
+
+class WholeBodyController:
+    """Balancing, COG tracking and RRC vibration suppression of the two-wheel mobile manipulator.
+
+    Args:
+        robot: the nominal model (the controller never sees the plant's true parameters).
+        gains: gains; :func:`wbc_twmm.gains.designed` for ``robot`` by default.
+        rrc: feed the reaction torques back (eq 37); ``False`` zeroes K_r (the paper's baseline).
+        method: ``"paper"`` (eq 31), ``"nullspace"`` (eq 29) or ``"qp"``.
+        drive: the forward drive profile; ``None`` to stand still.
+        cog_command: constant COG command (G_x, G_z) [m]; the nominal pose's COG by default.
+        arm_posture: null-space posture command (θ1, θ2, θ3) [rad]; the nominal arm pose by default.
+        wheel_inertia: nominal inertia of the wheel's acceleration loop [kg·m²];
+            :func:`wbc_twmm.balance.wheel_motor_inertia` at the nominal pose by default.
+
+    Raises:
+        ValueError: an unknown method or bad gains.
+    """
+
+    def __init__(
+        self,
+        robot: TwmmRobot,
+        gains: Gains | None = None,
+        *,
+        rrc: bool = True,
+        method: str = "paper",
+        drive: DriveProfile | None = None,
+        cog_command: np.ndarray | None = None,
+        arm_posture: np.ndarray | None = None,
+        wheel_inertia: float | None = None,
+    ) -> None:
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        p = robot.params
+        gains = designed(robot) if gains is None else gains
+        self.gains = gains if rrc else gains.without_rrc()
+        self.robot, self.rrc, self.method, self.drive = robot, rrc, method, drive
+        g, ts = self.gains, self.gains.period
+        nominal = np.array([0.0, *p.nominal_arm_pose])
+        self.arm_posture = nominal[1:] if arm_posture is None else np.asarray(arm_posture, dtype=float)
+        self.cog_command = robot.cog(nominal) if cog_command is None else np.asarray(cog_command, dtype=float)
+        self._arm_inertia = np.array([a.rotor_inertia for a in p.arm])
+        self._arm_kt = np.array([a.torque_constant for a in p.arm])
+        self._arm_limit = np.array([a.current_limit for a in p.arm])
+        self._wheel_inertia = wheel_motor_inertia(robot, nominal) if wheel_inertia is None else wheel_inertia
+        self._wheel_kt = p.wheel_motor.torque_constant
+        self._wheel_limit = p.wheel_motor.current_limit
+        self._radius = p.wheel_radius
+        self._arm_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=3)
+        self._wheel_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=1)  # the motor's own encoder
+        self._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
+        self._rtob = ReactionTorqueObserver.for_arm(p, g.rtob_cutoff, ts)
+        self._wheel_dob = DisturbanceObserver(self._wheel_inertia, self._wheel_kt, g.dob_cutoff, ts)
+        self._wheel = WheelStabiliser(g, p.wheel_radius, interaction_coefficients(robot, nominal))
+        model = robot.model
+        self._config = Configuration(model)
+        self._cog_task = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
+        self._cog_task.set_target(self.cog_command)
+        self._cog_target, self._cog_rate_target = self.cog_command.copy(), np.zeros(2)
+        self._lean = cog_lean_per_acceleration(robot, nominal)
+        self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
+        self._rrc_task.set_target(self.arm_posture)
+        self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
+        self._stack = TaskStack(
+            model,
+            [self._cog_task, self._rrc_task],
+            method=method,
+            joints=BODY_ARM_JOINTS,
+            weights=np.array(g.weights),
+            limits=self._limits,
+        )
+        self._q = pin.neutral(model)
+        self._v = np.zeros(model.nv)
+        self._qi, self._vi = robot.q_body_arm, robot.v_body_arm
+        self._nle_data = model.createData()
+        self._started = False
+        self.last: ControllerState | None = None
+
+    # -- one tick --------------------------------------------------------------------------------------------
+    def update(self, m: Measurement) -> Command:
+        """One control tick: the motor currents for the next period.
+
+        Raises:
+            SensorFault: a non-finite sensor value (the robot should be stopped; see ``docs/controller.md``).
+        """
+        _check_measurement(m)
+        theta0, rate0 = m.body_angle, m.body_rate
+        motor_rate = self._arm_rate.update(m.motor_angles)
+        wheel_motor_rate = float(self._wheel_rate.update(m.wheel_angle)[0])
+        wheel_rate = wheel_motor_rate + rate0
+        wheel_angle = m.wheel_angle + theta0
+        drive = (0.0, 0.0, 0.0, 0.0) if self.drive is None else self.drive.sample(m.t)
+        if self.drive is not None:
+            self._cog_target[0] = self.cog_command[0] + self._lean * drive[2]
+            self._cog_rate_target[0] = self._lean * drive[3]
+            self._cog_task.set_target(self._cog_target, self._cog_rate_target)
+        if not self._started:
+            self.reset_wheel_command(m)
+        q, v = self._q, self._v
+        q[self._qi[0]], v[self._vi[0]] = theta0, rate0
+        q[self._qi[1:]], v[self._vi[1:]] = m.motor_angles, motor_rate
+        self._config.update(q, v)
+        tau_dis = self._arm_dob.update(m.arm_currents, motor_rate)
+        tau_int = pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self.robot.v_arm]
+        tau_reac = self._rtob.update(m.arm_currents, motor_rate, tau_int)
+        self._rrc_task.set_reaction_torque(tau_reac)
+        if self._limits is not None:
+            self._set_current_bounds(tau_dis)
+        solution = self._stack.solve(self._config)
+        qdd = solution.qdd_joints
+        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, qdd[1:])
+        wheel_dis = float(self._wheel_dob.update(m.wheel_current, wheel_motor_rate)[0])
+        arm_current = np.clip((self._arm_inertia * qdd[1:] + tau_dis) / self._arm_kt, -self._arm_limit, self._arm_limit)
+        wheel_current = (self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt
+        wheel_current = min(max(wheel_current, -self._wheel_limit), self._wheel_limit)
+        self.last = ControllerState(
+            cog_measured=self._cog_task.position.copy(),
+            cog_command=self._cog_target.copy(),
+            tau_reac=tau_reac,
+            qdd_ref=qdd.copy(),
+            wheel_acc_ref=wheel_acc,
+            x_cmd=drive[0],
+            x_wheel=self._radius * wheel_angle,
+            stack_status=solution.status.value,
+        )
+        return Command(arm_current, wheel_current)
+
+    def reset_wheel_command(self, m: Measurement) -> None:
+        """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest."""
+        self._wheel.reset(m.wheel_angle + m.body_angle, 0.0)
+        self._started = True
+
+    def _set_current_bounds(self, tau_dis: np.ndarray) -> None:
+        """Acceleration bounds that keep the arm currents within their limits: |Mn·q̈ + τ̂dis| ≤ Ktn·I_max."""
+        reach = self._arm_kt * self._arm_limit
+        lo = np.full(4, -np.inf)
+        hi = np.full(4, np.inf)
+        lo[1:] = (-reach - tau_dis) / self._arm_inertia
+        hi[1:] = (reach - tau_dis) / self._arm_inertia
+        self._stack.set_acceleration_bounds(lo, hi)
+
+    # -- state, for the closed-loop certificate ----------------------------------------------------------------
+    def state_vector(self) -> np.ndarray:
+        """Every dynamic state of the controller as one vector (observers and the wheel's integrated command)."""
+        return np.concatenate([*(o.state_vector() for o in self._observers()), self._wheel.state_vector()])
+
+    def load_state_vector(self, state: np.ndarray) -> None:
+        """Restore a :meth:`state_vector`."""
+        start = 0
+        for observer in self._observers():
+            size = observer.state_vector().size
+            observer.load_state_vector(state[start : start + size])
+            start += size
+        self._wheel.load_state_vector(state[start:])
+
+    def _observers(self) -> tuple:
+        return (self._arm_rate, self._wheel_rate, self._arm_dob, self._rtob, self._wheel_dob)
+
+
+def _check_measurement(m: Measurement) -> None:
+    for name in ("t", "wheel_angle", "body_angle", "body_rate", "wheel_current"):
+        if not math.isfinite(getattr(m, name)):
+            raise SensorFault(f"sensor value {name} is not finite: {getattr(m, name)!r}")
+    for name in ("motor_angles", "arm_currents"):
+        values = np.asarray(getattr(m, name), dtype=float)
+        if values.shape != (3,) or not np.all(np.isfinite(values)):
+            raise SensorFault(f"sensor values {name} must be 3 finite numbers, got {values!r}")
