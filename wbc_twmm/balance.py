@@ -1,10 +1,16 @@
 """Stabilisation of the passive joint through the wheel (paper Section V-B, eq 38-47), and the drive profile.
 
+Driving: the robot accelerates by leaning its COG ahead of the axle. The drive loop turns the position error into
+a desired acceleration a* = ẍ_cmd + K_px·(x_cmd − x) + K_vx·(ẋ_cmd − ẋ); the controller shifts the COG command
+by :func:`cog_lean_per_acceleration`·a* (the arm does the leaning, as the primary task) and the wheel gets a*/R
+as feed-forward. With the COG where the acceleration needs it, the body's own balance is undisturbed; eq 40
+keeps it upright. (The paper does not say how its robot was driven over the 3.8 m.)
+
 One tick of :class:`WheelStabiliser`:
 
-1. eq 40 with the gravity sign of eq 38 corrected (see ``docs/errata.md``) and the drive-position extension:
-   θ̈w* = K_pd·(θ0 − θ0cmd) + K_vd·(θ̇0 − θ̇0cmd) + K_px·(x − x_cmd) + K_vx·(ẋ − ẋ_cmd) + ẍ_cmd/R + θ̈w,int,
-   where θ̈w,int cancels the arm's reaction on the body (eq 40's last term, see :func:`interaction_coefficients`);
+1. eq 40 with the gravity sign of eq 38 corrected (see ``docs/errata.md``) and the drive feed-forward:
+   θ̈w* = K_pd·(θ0 − θ0cmd) + K_vd·(θ̇0 − θ̇0cmd) + a*/R + θ̈w,int, where θ̈w,int cancels the arm's reaction on
+   the body (eq 40's last term, see :func:`interaction_coefficients`);
 2. eq 43-44: θ̇w_cmd and θw_cmd integrate θ̈w*;
 3. eq 45-47 in wheel angles: θ̈w_ref = θ̈w* + K_p·(θw_cmd − θw) + K_v·(θ̇w_cmd − θ̇w). The feed-forward θ̈w* is
    not printed in eq 47; without it the wheel lags its own command by the PD's time constant.
@@ -153,13 +159,27 @@ class WheelStabiliser:
         """Restore a :meth:`state_vector`."""
         self.angle_command, self.rate_command = float(state[0]), float(state[1])
 
+    def drive_acceleration(
+        self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]
+    ) -> float:
+        """a* = ẍ_cmd + K_px·(x_cmd − x) + K_vx·(ẋ_cmd − ẋ) [m/s²], with x = R·θw.
+
+        Args:
+            wheel_angle: absolute θw [rad].
+            wheel_rate: absolute θ̇w [rad/s].
+            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
+        """
+        g, radius = self.gains, self.radius
+        x_cmd, v_cmd, a_cmd, _ = drive
+        return a_cmd + g.kpx * (x_cmd - radius * wheel_angle) + g.kvx * (v_cmd - radius * wheel_rate)
+
     def update(
         self,
         body_angle: float,
         body_rate: float,
         wheel_angle: float,
         wheel_rate: float,
-        drive: tuple[float, float, float, float],
+        acceleration: float,
         arm_acceleration: np.ndarray,
     ) -> float:
         """One control tick: the wheel acceleration reference θ̈w_ref [rad/s²].
@@ -169,17 +189,14 @@ class WheelStabiliser:
             body_rate: θ̇0 [rad/s] (gyro).
             wheel_angle: absolute θw [rad].
             wheel_rate: absolute θ̇w [rad/s].
-            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
+            acceleration: the desired forward acceleration a* of :meth:`drive_acceleration` [m/s²].
             arm_acceleration: the arm's acceleration references (θ̈1..θ̈3) [rad/s²] of this tick.
         """
-        g, radius = self.gains, self.radius
-        x_cmd, v_cmd, a_cmd, _ = drive
+        g = self.gains
         balance = (
             g.kpd * (body_angle - self.body_angle_command)
             + g.kvd * body_rate
-            + g.kpx * (radius * wheel_angle - x_cmd)
-            + g.kvx * (radius * wheel_rate - v_cmd)
-            + a_cmd / radius
+            + acceleration / self.radius
             + float(self.interaction @ arm_acceleration)
         )
         self.rate_command += g.period * balance  # eq 43

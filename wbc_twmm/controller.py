@@ -166,10 +166,10 @@ class WholeBodyController:
         wheel_rate = wheel_motor_rate + rate0
         wheel_angle = m.wheel_angle + theta0
         drive = (0.0, 0.0, 0.0, 0.0) if self.drive is None else self.drive.sample(m.t)
-        if self.drive is not None:
-            self._cog_target[0] = self.cog_command[0] + self._lean * drive[2]
-            self._cog_rate_target[0] = self._lean * drive[3]
-            self._cog_task.set_target(self._cog_target, self._cog_rate_target)
+        acceleration = self._wheel.drive_acceleration(wheel_angle, wheel_rate, drive)
+        self._cog_target[0] = self.cog_command[0] + self._lean * acceleration
+        self._cog_rate_target[0] = self._lean * drive[3]
+        self._cog_task.set_target(self._cog_target, self._cog_rate_target)
         if not self._started:
             self.reset_wheel_command(m)
         q, v = self._q, self._v
@@ -184,7 +184,7 @@ class WholeBodyController:
             self._set_current_bounds(tau_dis)
         solution = self._stack.solve(self._config)
         qdd = solution.qdd_joints
-        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, qdd[1:])
+        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, acceleration, qdd[1:])
         wheel_dis = float(self._wheel_dob.update(m.wheel_current, wheel_motor_rate)[0])
         arm_current = np.clip((self._arm_inertia * qdd[1:] + tau_dis) / self._arm_kt, -self._arm_limit, self._arm_limit)
         wheel_current = (self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt

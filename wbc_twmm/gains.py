@@ -1,7 +1,7 @@
 """Controller gains: the paper's Tables VI and VII, and the set designed for this model.
 
 Units: K_hp [1/s²], K_hv [1/s] (eq 33); K_pn [1/s²], K_vn [1/s], K_r [1/(kg·m²)] (eq 37); K_pd [1/s²],
-K_vd [1/s] (eq 40); K_px [rad/(s²·m)], K_vx [rad·s/(s²·m)] (the drive-position extension of eq 40); K_p [1/s²],
+K_vd [1/s] (eq 40); K_px [1/s²], K_vx [1/s] (the drive loop, an addition to the paper); K_p [1/s²],
 K_v [1/s] (eq 47). Observer cutoffs in rad/s, the control period in s.
 
 Every deviation from the paper's numbers is in :func:`designed` with its reason; ``docs/results.md`` has the
@@ -14,12 +14,10 @@ import math
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
-from scipy.signal import place_poles
 
 from .model import TwmmRobot
 from .observers import DEFAULT_DIFFERENTIATOR_CUTOFF, DEFAULT_DOB_CUTOFF, DEFAULT_RTOB_CUTOFF
 from .rrc import design_gains, effective_arm_inertia
-from .wheel import linearise_passive_joint
 
 
 @dataclass(frozen=True)
@@ -31,8 +29,8 @@ class Gains:
         kpn, kvn: null-space joint PD per arm joint (eq 37).
         kr: reaction-torque feedback per arm joint (eq 37); zero disables RRC.
         kpd, kvd: passive-joint stabilisation through the wheel (eq 40).
-        kpx, kvx: wheel feedback on the drive-position error x − x_cmd and its rate (an extension of eq 40 that
-            makes the robot follow a position profile; 0 gives the paper's eq 40).
+        kpx, kvx: the drive loop: desired acceleration a* = ẍ_cmd + K_px·(x_cmd − x) + K_vx·(ẋ_cmd − ẋ), realised
+            by leaning the COG and by the wheel's feed-forward (:mod:`wbc_twmm.balance`; not in the paper).
         kp, kv: wheel position/velocity loop on the integrated command (eq 47).
         weights: diagonal W of the weighted pseudo-inverse over (θ0..θ3) (eq 30).
         differentiator_cutoff, dob_cutoff, rtob_cutoff: observer cutoffs.
@@ -101,22 +99,16 @@ def table_vii() -> Gains:
     )
 
 
-DRIVE_POLES = (-1.2, -1.6, -4.0, -28.0)
-"""Closed-loop poles [1/s] of the linearised body + drive loop (state: x − x_cmd, its rate, θ0, θ̇0)."""
+WHEEL_GAINS = {"kpd": 208.0, "kvd": 22.0, "kpx": 12.0, "kvx": 46.0}
+"""K_pd [1/s²], K_vd [1/s], K_px [rad/(s²·m)], K_vx [rad/(s·m)] of the default controller.
 
-
-def drive_loop_gains(robot: TwmmRobot, poles: tuple[float, ...] = DRIVE_POLES) -> tuple[float, float, float, float]:
-    """(K_pd, K_vd, K_px, K_vx) placing the poles of the body + drive loop under wheel acceleration control.
-
-    The loop is the linearisation of :func:`wbc_twmm.wheel.linearise_passive_joint`, θ̈0 = a·θ0 + b·θ̈w, plus
-    the rolling ẍ = R·θ̈w, closed by θ̈w = K_pd·θ0 + K_vd·θ̇0 + K_px·(x − x_cmd) + K_vx·(ẋ − ẋ_cmd).
-    """
-    lin = linearise_passive_joint(robot)
-    radius = robot.params.wheel_radius
-    A = np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, lin.a, 0]], dtype=float)
-    B = np.array([[0.0], [radius], [0.0], [lin.b]])
-    K = -place_poles(A, B, np.asarray(poles, dtype=float)).gain_matrix[0]
-    return float(K[2]), float(K[3]), float(K[0]), float(K[1])
+Found by ``docs/design_wheel_gains.py``: starting from Table VI's K_pd, K_vd, it maximises the decay rate of the
+slowest closed-loop mode of the full linearised loop (:mod:`wbc_twmm.certificate`: plant + observers + task stack
++ wheel loop), with a penalty for damping ratios below 0.6 among the modes slower than 20 rad/s. A pole placement
+on the body + drive model with the arm held (:func:`wbc_twmm.wheel.linearise_passive_joint`) does not transfer:
+the COG task moves the arm to hold the COG over the axle, which takes most of the gravity instability out of the
+body and reverses the sign that the position feedback needs (``docs/controller.md``).
+"""
 
 
 def designed(robot: TwmmRobot) -> Gains:
@@ -127,7 +119,7 @@ def designed(robot: TwmmRobot) -> Gains:
       nominal pose: K_r = 4/M_a, K_pn = ω_a², K_vn = 4·ω_a, ω_a = sqrt(K_k/M_a,k). (Table VII's K_r were tuned on
       the real robot, whose inertias differ: docs/observers_rrc.md compares them.)
     - Wheel: the paper's K_pd = 10.5 does not stabilise the body once eq 38's gravity sign is corrected; K_pd,
-      K_vd and the drive-position gains place the poles :data:`DRIVE_POLES` of the linearised loop.
+      K_vd and the drive-position gains are :data:`WHEEL_GAINS`, tuned on the full closed loop.
     - Eq 47's K_p = 900, K_v = 60 (Table VII).
     - W = diag(M_00, M_11, M_22, M_33) of the nominal mass matrix at the nominal pose, the virtual inertia of
       Section V-A.
@@ -136,7 +128,6 @@ def designed(robot: TwmmRobot) -> Gains:
     inertia = effective_arm_inertia(robot, pose)
     stiffness = np.array([a.stiffness for a in robot.params.arm])
     rrc = design_gains(inertia, stiffness)
-    kpd, kvd, kpx, kvx = drive_loop_gains(robot)
     weights = robot.mass_matrix_diagonal(np.array([0.0, *pose]))
     return Gains(
         khp=900.0,
@@ -144,10 +135,7 @@ def designed(robot: TwmmRobot) -> Gains:
         kpn=tuple(float(v) for v in rrc.kpn),
         kvn=tuple(float(v) for v in rrc.kvn),
         kr=tuple(float(v) for v in rrc.kr),
-        kpd=kpd,
-        kvd=kvd,
-        kpx=kpx,
-        kvx=kvx,
+        **WHEEL_GAINS,
         kp=900.0,
         kv=60.0,
         weights=tuple(float(w) for w in weights),
