@@ -65,17 +65,22 @@ COG_COLOR = (0.1, 0.75, 0.2, 1.0)
 COG_CMD_COLOR = (0.85, 0.1, 0.85, 0.45)
 """Commanded COG marker colour (RGBA, translucent)."""
 
+BACKGROUND_COLORS = ((0.97, 0.97, 0.98), (0.78, 0.8, 0.84))
+"""Background gradient (top, bottom), neutral so that the robot's colours stand out."""
+
 FLOOR_COLOR = (0.86, 0.86, 0.83, 1.0)
 STRIPE_COLOR = (0.62, 0.62, 0.6, 1.0)
 PLATE_COLOR = (0.3, 0.33, 0.38, 1.0)
 
 _ROOT = "twmm"  # everything lives under /meshcat/twmm (the shifted scene node)
+_ROOT_PATH = f"/meshcat/{_ROOT}"  # absolute: vis[""] would be the scene root, which Meshcat keeps rotated
 _MARKER_Y = -0.12  # [m] markers in front of the robot's mid-plane, toward the camera
-_FLOOR_WIDTH = 0.8  # [m] along y
+_FLOOR_WIDTH = 4.0  # [m] along y
+_PLATE_WIDTH = 1.0  # [m] along y
 _FLOOR_THICKNESS = 0.02  # [m], top face at z = 0
 _STRIPE_SPACING = 0.5  # [m]
 _FLOOR_MARGIN = 5.0  # [m] of floor beyond the trajectory and the plates
-_CAMERA_ELEVATION = 0.25  # camera height over the view centre, as a fraction of its distance
+_CAMERA_ELEVATION = 0.2  # camera height over the view centre, as a fraction of its distance
 _SERVER_START_TIMEOUT = 20.0  # [s]
 _SERVER_STOP_TIMEOUT = 3.0  # [s]
 _REPLY_TIMEOUT_MS = 5000  # a live server that does not answer within this is treated as dead
@@ -108,6 +113,17 @@ def _shape(obj: pin.GeometryObject) -> mg.Geometry:
     raise ValueError(f"visual geometry {obj.name!r}: {type(geometry).__name__} is not supported (box/cylinder/sphere)")
 
 
+def _add_object(
+    root: meshcat.Visualizer, path: str, shape: mg.Geometry, rgba: Any, transform: np.ndarray | None = None
+) -> None:
+    """Create a solid at ``path`` under ``root``, with ids derived from the path so equal scenes give equal files."""
+    mesh = mg.Mesh(shape, _material(rgba))
+    mesh.uuid, shape.uuid, mesh.material.uuid = path, f"{path}/geometry", f"{path}/material"
+    root[path].set_object(mesh)
+    if transform is not None:
+        root[path].set_transform(transform)
+
+
 def _translation(x: float, y: float, z: float) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = (x, y, z)
@@ -136,14 +152,14 @@ class _Scene:
         self.data = robot.model.createData()
         self.visual = pin.buildGeomFromUrdfString(robot.model, urdf_text(robot.params), pin.GeometryType.VISUAL)
         self.visual_data = pin.GeometryData(self.visual)
-        self.shapes = {f"robot/{g.name}": (_shape(g), _material(g.meshColor)) for g in self.visual.geometryObjects}
+        self.shapes = {f"robot/{g.name}": (_shape(g), g.meshColor) for g in self.visual.geometryObjects}
         self.radius = robot.params.wheel_radius
         self.i_x = robot.joints["base_x"].idx_q
         self.i_z = robot.joints["base_z"].idx_q
         height = self.radius + sum(robot.params.lengths)  # upright robot, axle on the floor
         self.view_z = 0.45 * height
-        # Perspective camera, 75° vertical field of view: the robot fills ~3/4 of the picture's height.
-        self.camera_distance = 0.7 * height / math.tan(math.radians(37.5))
+        # Meshcat's camera has a 75° vertical field of view: the robot fills ~45 % of the picture's height.
+        self.camera_distance = height / (0.45 * 2.0 * math.tan(math.radians(37.5)))
         plate_ends = [x for p in self.terrain.plates for x in (p.x_start, p.x_end)]
         self.floor_lo = min(x_span[0], *plate_ends, 0.0) - _FLOOR_MARGIN
         self.floor_hi = max(x_span[1], *plate_ends, 0.0) + _FLOOR_MARGIN
@@ -152,13 +168,15 @@ class _Scene:
     def load(self, vis: meshcat.Visualizer) -> None:
         """Create every object, hide Meshcat's grid and axes (they do not move with the shifted scene), aim."""
         root = vis[_ROOT]
-        for path, (shape, material) in self.shapes.items():
-            root[path].set_object(shape, material)
+        for path, (shape, rgba) in self.shapes.items():
+            _add_object(root, path, shape, rgba)
         self._load_terrain(root)
-        root["cog/actual"].set_object(mg.Sphere(0.015), _material(COG_COLOR))
-        root["cog/command"].set_object(mg.Sphere(0.03), _material(COG_CMD_COLOR))
+        _add_object(root, "cog/actual", mg.Sphere(0.015), COG_COLOR)
+        _add_object(root, "cog/command", mg.Sphere(0.03), COG_CMD_COLOR)
         vis["/Grid"].set_property("visible", False)
         vis["/Axes"].set_property("visible", False)
+        vis["/Background"].set_property("top_color", list(BACKGROUND_COLORS[0]))
+        vis["/Background"].set_property("bottom_color", list(BACKGROUND_COLORS[1]))
         # The default camera hangs under /Cameras/default/rotated, which is rotated by +90° about x:
         # a point (a, b, c) of that frame is (a, -c, b) in the world. Camera at (0, -d, e·d) in the world.
         d = self.camera_distance
@@ -167,21 +185,20 @@ class _Scene:
     def _load_terrain(self, root: meshcat.Visualizer) -> None:
         length = self.floor_hi - self.floor_lo
         floor = mg.Box([length, _FLOOR_WIDTH, _FLOOR_THICKNESS])
-        root["terrain/floor"].set_object(floor, _material(FLOOR_COLOR))
-        root["terrain/floor"].set_transform(_translation(self.floor_lo + length / 2, 0.0, -_FLOOR_THICKNESS / 2))
-        stripe = mg.Box([0.012, _FLOOR_WIDTH, 0.001])
+        centre = _translation(self.floor_lo + length / 2, 0.0, -_FLOOR_THICKNESS / 2)
+        _add_object(root, "terrain/floor", floor, FLOOR_COLOR, centre)
         first = math.ceil(self.floor_lo / _STRIPE_SPACING)
         for k in range(first, math.floor(self.floor_hi / _STRIPE_SPACING) + 1):
-            node = root[f"terrain/stripes/{k - first}"]
-            node.set_object(stripe, _material(STRIPE_COLOR))
-            node.set_transform(_translation(k * _STRIPE_SPACING, 0.0, 0.0))
+            stripe = mg.Box([0.012, _FLOOR_WIDTH, 0.001])
+            at = _translation(k * _STRIPE_SPACING, 0.0, 0.0)
+            _add_object(root, f"terrain/stripes/{k - first}", stripe, STRIPE_COLOR, at)
         for i, plate in enumerate(self.terrain.plates):
-            node = root[f"terrain/plate_{i}"]
-            node.set_object(mg.Box([plate.length, 0.9 * _FLOOR_WIDTH, plate.thickness]), _material(PLATE_COLOR))
-            node.set_transform(_translation(plate.x_start + plate.length / 2, 0.0, plate.thickness / 2))
+            box = mg.Box([plate.length, _PLATE_WIDTH, plate.thickness])
+            at = _translation(plate.x_start + plate.length / 2, 0.0, plate.thickness / 2)
+            _add_object(root, f"terrain/plate_{i}", box, PLATE_COLOR, at)
 
     def poses(self, q: np.ndarray, cog: np.ndarray | None, cog_cmd: np.ndarray | None) -> dict[str, np.ndarray]:
-        """Homogeneous transform of every moving node (path under the scene node -> 4x4) for configuration q."""
+        """Homogeneous transform of every moving node (path under the scene node, or absolute -> 4x4) for q."""
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateGeometryPlacements(self.model, self.data, self.visual, self.visual_data)
         poses = {
@@ -193,7 +210,7 @@ class _Scene:
             if point is not None:
                 poses[f"cog/{name}"] = _translation(axle_x + point[0], _MARKER_Y, axle_z + point[1])
         view_x = axle_x if self.follow else self.fixed_view_x
-        poses[""] = _translation(-view_x, 0.0, -self.view_z)
+        poses[_ROOT_PATH] = _translation(-view_x, 0.0, -self.view_z)
         return poses
 
 
@@ -319,6 +336,9 @@ def replay_html(
     def point(value: np.ndarray | None, i: int) -> np.ndarray | None:
         return None if value is None else value[i]
 
+    for name, value in (("actual", cog), ("command", cog_cmd)):
+        if value is None:
+            root[f"cog/{name}"].set_property("visible", False)
     for path, T in scene.poses(q[0], point(cog, 0), point(cog_cmd, 0)).items():  # the pose before playing
         root[path].set_transform(T)
     animation = Animation(default_framerate=fps)
@@ -389,6 +409,7 @@ def _serve_on_loopback(parent_pid: int) -> None:
 
     tornado.ioloop.PeriodicCallback(stop_if_orphaned, _PARENT_POLL_MS).start()
     bridge.run()
+    os._exit(0)  # the loop has stopped: leave at once (no interpreter teardown waiting on ZeroMQ)
 
 
 def _read_server_urls(proc: subprocess.Popen, stderr: Any) -> tuple[str, str]:
@@ -408,22 +429,25 @@ def _read_server_urls(proc: subprocess.Popen, stderr: Any) -> tuple[str, str]:
     return urls["zmq_url"], urls["web_url"]
 
 
+def _signal_group(pgid: int, sig: int) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except ProcessLookupError:  # nobody left in the group
+        pass
+
+
+def _has_exited(proc: subprocess.Popen) -> bool:
+    """Whether the child has exited, without reaping it (its id stays reserved, so killpg cannot hit a stranger)."""
+    return os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+
+
 def _stop_process_group(proc: subprocess.Popen) -> None:
-    """SIGTERM the server's process group (it leads its own session), SIGKILL what remains, reap the server."""
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            break
-        try:
-            proc.wait(timeout=_SERVER_STOP_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            continue
-        try:  # the server is gone; anything else left in its group goes now
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        break
+    """SIGTERM the server's process group (it leads its own session), SIGKILL what remains, then reap the server."""
+    _signal_group(proc.pid, signal.SIGTERM)
+    deadline = time.monotonic() + _SERVER_STOP_TIMEOUT
+    while not _has_exited(proc) and time.monotonic() < deadline:
+        time.sleep(0.005)
+    _signal_group(proc.pid, signal.SIGKILL)  # a hung server, or anything it started
     proc.wait()
 
 
@@ -501,9 +525,11 @@ class LiveViewer:
             raise ValueError(f"fps must be positive and finite, got {fps!r}")
         self._scene = _Scene(robot, terrain, x_span, follow)
         self._nq = robot.model.nq
-        self._period = 1.0 / fps
-        self._last_t: float | None = None
-        self._markers_visible = {"actual": True, "command": True}
+        self._fps = fps
+        self._t0 = 0.0  # frame times are t0 + k / fps
+        self._last_t: float | None = None  # simulated time of the last frame sent by maybe_display
+        self._next_t = 0.0
+        self._markers_visible = {"actual": False, "command": False}
         _install_hooks()
         self._stderr = tempfile.TemporaryFile()
         code = f"from wbc_twmm.viewer import _serve_on_loopback; _serve_on_loopback({os.getpid()})"
@@ -527,6 +553,9 @@ class LiveViewer:
             self._vis.delete()
             self._scene.load(self._vis)
             self._root = self._vis[_ROOT]
+            for name in self._markers_visible:  # hidden until display() is given a position
+                self._root[f"cog/{name}"].set_property("visible", False)
+            self.display(pin.neutral(robot.model))
         except BaseException:
             self.close()
             raise
@@ -539,8 +568,8 @@ class LiveViewer:
     def display(self, q: Any, cog: Any = None, cog_cmd: Any = None) -> None:
         """Show configuration ``q`` (nq,) [m, rad] and the COG markers ((x, z) relative to the axle [m]).
 
-        A marker that is not given is hidden. Costs a few hundred microseconds per call (one local ZeroMQ round
-        trip per moving object); call it at ~30 Hz, or use :meth:`maybe_display`.
+        A marker that is not given is hidden. Costs about 1 ms per call (one local ZeroMQ round trip per moving
+        object, 12 with both markers); call it at ~30 Hz, or use :meth:`maybe_display`.
         """
         if self._proc is None:
             raise RuntimeError("the live viewer is closed")
@@ -566,15 +595,21 @@ class LiveViewer:
             raise RuntimeError(f"the meshcat server (pid {self.server_pid}) does not answer") from err
 
     def maybe_display(self, t: float, q: Any, cog: Any = None, cog_cmd: Any = None) -> bool:
-        """:meth:`display` if at least 1/fps of simulated time ``t`` [s] has passed since the last shown frame.
+        """:meth:`display` for the first sample at or after each frame time t0 + k/fps of simulated time [s].
+
+        t0 is the time of the first call (and again after time goes backwards, e.g. a new run), so a run sampled
+        at 1 kHz for 1 s shows 31 frames at 30 fps, the same samples as :func:`frame_indices` picks for a replay.
 
         Returns:
             Whether a frame was sent.
         """
-        if self._last_t is not None and self._last_t <= t < self._last_t + self._period:
+        if self._last_t is not None and self._last_t <= t < self._next_t:
             return False
+        if self._last_t is None or t < self._last_t:
+            self._t0 = t
         self.display(q, cog, cog_cmd)
         self._last_t = t
+        self._next_t = self._t0 + (math.floor((t - self._t0) * self._fps + 1e-9) + 1) / self._fps
         return True
 
     def close(self) -> None:
@@ -599,4 +634,3 @@ class LiveViewer:
     def __del__(self) -> None:
         if getattr(self, "_proc", None) is not None:
             self.close()
-
