@@ -453,7 +453,8 @@ def _stop_process_group(proc: subprocess.Popen) -> None:
 
 _OPEN_VIEWERS: weakref.WeakSet[LiveViewer] = weakref.WeakSet()
 _previous_sigterm: Any = None
-_hooks_installed = False
+_atexit_registered = False
+_sigterm_installed = False
 
 
 def _close_all_viewers() -> None:
@@ -473,15 +474,16 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 
 def _install_hooks() -> None:
-    global _previous_sigterm, _hooks_installed
-    if _hooks_installed:
-        return
-    atexit.register(_close_all_viewers)
-    try:
-        _previous_sigterm = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread: atexit and the server's own parent watch still apply
-        pass
-    _hooks_installed = True
+    global _previous_sigterm, _atexit_registered, _sigterm_installed
+    if not _atexit_registered:
+        atexit.register(_close_all_viewers)
+        _atexit_registered = True
+    if not _sigterm_installed:
+        try:
+            _previous_sigterm = signal.signal(signal.SIGTERM, _on_sigterm)
+            _sigterm_installed = True
+        except ValueError:  # not the main thread: atexit and the server's own parent watch still apply
+            pass
 
 
 class LiveViewer:
