@@ -1,21 +1,11 @@
-"""The rough-floor study (paper Section VII). Until the controller lands this runs the plant alone: a fall."""
+"""The rough-floor study (paper Section VII, Figs 13-18): with and without resonance ratio control.
 
-import numpy as np
+Runs both, prints the metrics table and writes to ``out/rough_floor/``: ``with_rrc.npz``/``.json``,
+``without_rrc.npz``/``.json``, ``summary.json``, ``fig13_cog_x.png`` ... ``fig18_link3.png`` and ``replay.html``.
+The same as ``wbc-twmm run rough-floor``; ``python examples/rough_floor.py --help`` lists the options.
+"""
 
-from wbc_twmm import load_robot
-from wbc_twmm.plant import Command, Plant
-from wbc_twmm.terrain import rough_floor
-
-
-def main() -> None:
-    plant = Plant(load_robot(), terrain=rough_floor())
-    plant.reset(q_body_arm=np.array([0.02, 0.5, -1.2, 0.0073]))
-    command = Command.zero()
-    while plant.t < 1.0:
-        plant.step(command)
-    truth = plant.truth()
-    print(f"uncontrolled after {truth.t:.2f} s: body angle {truth.q_body_arm[0]:.2f} rad, axle at {truth.x_axle}")
-
+from wbc_twmm.cli import rough_floor_main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(rough_floor_main())

@@ -1,0 +1,273 @@
+"""The rough-floor example and the wbc-twmm command: files written, their formats, help texts and clear errors."""
+
+from __future__ import annotations
+
+import json
+import re
+import struct
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wbc_twmm import cli
+from wbc_twmm.logs import REQUIRED_KEYS, RunLog
+from wbc_twmm.plots import DPI, FIGURE_SIZE, ROUGH_FLOOR_FIGURES, cog_figure, save_figure
+
+EXPECTED_PIXELS = (round(FIGURE_SIZE[0] * DPI), round(FIGURE_SIZE[1] * DPI))  # the PNG size the test expects
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = [f"{stem}.png" for stem in ROUGH_FLOOR_FIGURES]
+LOG_FILES = ["with_rrc.npz", "with_rrc.json", "without_rrc.npz", "without_rrc.json"]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """(width, height) from the PNG's IHDR chunk (PNG spec: signature, length, b'IHDR', width, height)."""
+    header = path.read_bytes()[:24]
+    assert header[:8] == PNG_SIGNATURE, f"{path.name} is not a PNG"
+    assert header[12:16] == b"IHDR"
+    return struct.unpack(">II", header[16:24])
+
+
+def documented_array_keys() -> dict[str, str]:
+    """Key -> shape column of the arrays table in docs/log_format.md."""
+    text = (ROOT / "docs" / "log_format.md").read_text()
+    section = text.split("## Arrays", 1)[1].split("\n## ", 1)[0]
+    return dict(re.findall(r"^\| `(\w+)` \| (\([^)]*\)) \|", section, flags=re.M))
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    out = tmp_path_factory.mktemp("rough_floor")
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "rough_floor.py"), "--out", str(out), "--duration", "3"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    return out, done
+
+
+def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
+    """In-process ``wbc-twmm ARGV``: (exit status, stdout, stderr). An uncaught exception fails the test."""
+    try:
+        code = cli.main(list(argv))
+    except SystemExit as exit_:
+        code = exit_.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+# -- the main job --------------------------------------------------------------------------------------------------
+def test_rough_floor_example_writes_every_file(study):
+    out, done = study
+    assert done.returncode == 0, done.stderr[-3000:]
+    for name in [*LOG_FILES, "summary.json", "replay.html", *FIGURES]:
+        assert (out / name).is_file(), f"{name} missing; wrote {sorted(p.name for p in out.iterdir())}"
+
+
+def test_logs_hold_the_documented_keys_and_shapes(study):
+    out, _ = study
+    documented = documented_array_keys()
+    assert set(REQUIRED_KEYS) <= set(documented), "docs/log_format.md misses a required key"
+    for stem in ("with_rrc", "without_rrc"):
+        with np.load(out / f"{stem}.npz") as data:
+            arrays = {k: data[k] for k in data.files}
+        assert set(arrays) == set(documented)
+        meta = json.loads((out / f"{stem}.json").read_text())
+        n = arrays["t"].size
+        assert n >= 1 and np.all(np.diff(arrays["t"]) > 0.0)
+        # 3 s of 1 ms ticks, unless the run ended early (then its status says so)
+        assert (n == round(3.0 / meta["control_period"])) == (meta["status"] == "completed")
+        for key, shape in documented.items():
+            expected = eval(shape, {"N": n, "nq": 7})  # noqa: S307 - "(N, 2)" from our own doc
+            expected = expected if isinstance(expected, tuple) else (expected,)
+            assert arrays[key].shape == expected, key
+        assert meta["rrc"] == (stem == "with_rrc") and meta["scenario"] == "rough_floor"
+        assert meta["duration"] == 3.0
+
+
+def test_figures_are_pngs_of_the_fixed_size(study):
+    out, _ = study
+    for name in FIGURES:
+        assert png_size(out / name) == EXPECTED_PIXELS, name
+        assert (out / name).stat().st_size > 10_000, f"{name} looks empty"
+
+
+def test_summary_and_table_agree_with_the_logs(study):
+    out, done = study
+
+    def reject(constant: str) -> None:
+        raise AssertionError(f"summary.json is not strict JSON: {constant}")
+
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=reject)
+    for stem, label in (("with_rrc", "with RRC"), ("without_rrc", "without RRC")):
+        log = RunLog.load(out / stem)
+        run = summary["runs"][stem]
+        assert run["status"] == log.status
+        assert run["t_end"] == pytest.approx(log["t"][-1])
+        # independent of the metrics code: the error's RMS and the largest tilt straight from the arrays
+        error = log["cog"] - log["cog_cmd"]
+        assert run["cog_x_rms"] == pytest.approx(np.sqrt(np.mean(error[:, 0] ** 2)), rel=1e-9)
+        assert run["max_tilt"] == pytest.approx(np.max(np.abs(log["theta_body"])), rel=1e-9)
+        assert label in done.stdout
+    status_row = next(line for line in done.stdout.splitlines() if line.startswith("status"))
+    assert status_row.split()[1:] == [summary["runs"]["with_rrc"]["status"], summary["runs"]["without_rrc"]["status"]]
+    vx_with, vx_without = summary["runs"]["with_rrc"]["vibration_x"], summary["runs"]["without_rrc"]["vibration_x"]
+    assert summary["vibration_reduction_percent"]["x"] == pytest.approx(100 * (vx_without - vx_with) / vx_without)
+    assert summary["arrival_not_slower"] in (True, False, None)
+
+
+def test_replay_is_self_contained_html(study):
+    out, _ = study
+    html = (out / "replay.html").read_text()
+    assert "<html" in html[:2000].lower() and len(html) > 100_000  # meshcat's bundle is inlined
+
+
+def test_a_run_that_fell_still_gets_its_figures_and_table(study, tmp_path, capsys):
+    out, _ = study
+    log = RunLog.load(out / "with_rrc")
+    short = RunLog({k: v[:400] for k, v in log.arrays.items()}, {**log.metadata, "status": "fell"})
+    short.metadata["status_detail"] = "|θ0| = 0.501 rad > 0.5 at t = 0.400 s"
+    short.save(tmp_path / "fell")
+    code, stdout, stderr = run_cli(capsys, "plot", str(tmp_path / "fell.npz"), "--out", str(tmp_path / "figs"))
+    assert code == 0, stderr
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == sorted(FIGURES)
+    table = cli.format_table({"with RRC": cli.run_metrics(short), "without RRC": cli.run_metrics(log)})
+    assert "fell" in table.splitlines()[1] and "|θ0| = 0.501 rad" in table
+    assert f"{0.4:.2f}" in next(line for line in table.splitlines() if line.startswith("simulated time"))
+    legend = [t.get_text() for t in cog_figure({"with RRC": short}, "x").axes[0].get_legend().get_texts()]
+    assert any("fell at 0.40 s" in text for text in legend)
+
+
+# -- the command line -----------------------------------------------------------------------------------------------
+SUBCOMMANDS = [[], ["run"], ["run", "rough-floor"], ["run", "paper-sim"], ["replay"], ["plot"], ["analyze"], ["bench"]]
+
+
+@pytest.mark.parametrize("words", SUBCOMMANDS, ids=lambda w: " ".join(w) or "wbc-twmm")
+def test_help_of_every_subcommand(capsys, words):
+    code, stdout, _ = run_cli(capsys, *words, "--help")
+    assert code == 0
+    assert stdout.startswith("usage: wbc-twmm")
+    assert len(stdout.splitlines()) >= 4
+
+
+def test_entry_point_and_examples_answer_help():
+    for command in (
+        [sys.executable, "-m", "wbc_twmm.cli", "--help"],
+        [sys.executable, str(ROOT / "examples" / "rough_floor.py"), "--help"],
+        [sys.executable, str(ROOT / "examples" / "parameter_variation.py"), "--help"],
+    ):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert "--out" in done.stdout or "COMMAND" in done.stdout
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "rough-floor", "--bogus"], "unrecognized arguments: --bogus"),
+        (["run", "rough-floor", "--plates", "0.6:0.3"], "--plates: plate 1 '0.6:0.3' is not X0:LEN:THICK"),
+        (["run", "rough-floor", "--plates", "0.6:0.3:x"], "--plates"),
+        (["run", "rough-floor", "--plates", "0.6:0.3:0.004,0.8:0.3:0.004"], "overlap"),
+        (["run", "rough-floor", "--duration", "-1"], "--duration: must be a positive number of seconds"),
+        (["run", "rough-floor", "--method", "magic"], "--method: invalid choice: 'magic'"),
+        (["run", "rough-floor", "--no-rrc", "--rrc-only"], "not allowed with argument --no-rrc"),
+        (["run", "paper-sim", "--lines", "1,5"], "--lines"),
+        (["run", "walk"], "invalid choice: 'walk'"),
+        (["bench", "--only", "gpu"], "invalid choice: 'gpu'"),
+        ([], "required: COMMAND"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_status_2(capsys, argv, needle):
+    code, stdout, stderr = run_cli(capsys, *argv)
+    assert code == 2
+    assert stdout == ""
+    assert len(stderr.strip().splitlines()) == 1, stderr
+    assert "error:" in stderr and needle in stderr
+
+
+def test_plates_are_parsed_into_triples():
+    assert cli.parse_plates("0.6:0.3:0.004, 1.4:0.25:0.005") == [(0.6, 0.3, 0.004), (1.4, 0.25, 0.005)]
+    assert cli.parse_plates("flat") == []
+    with pytest.raises(ValueError, match="thickness"):
+        cli.parse_plates("0.6:0.3:0")
+
+
+def _malformed_logs(folder: Path, good: Path) -> dict[str, Path]:
+    folder.mkdir()
+    cases = {"missing": folder / "missing.npz"}
+    (folder / "text.npz").write_text("not a log\n")
+    cases["not an archive"] = folder / "text.npz"
+    (folder / "cut.npz").write_bytes(good.read_bytes()[:2000])
+    cases["truncated"] = folder / "cut.npz"
+    np.savez(folder / "other.npz", a=np.zeros(3))
+    cases["missing keys"] = folder / "other.npz"
+    with np.load(good) as data:
+        arrays = {k: data[k] for k in data.files}
+    np.savez(folder / "ragged.npz", **{**arrays, "cog": arrays["cog"][:-5]})
+    cases["ragged"] = folder / "ragged.npz"
+    np.savez(folder / "badmeta.npz", **arrays)
+    (folder / "badmeta.json").write_text("{not json")
+    cases["bad metadata"] = folder / "badmeta.npz"
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(folder / "crc.npz", "w", zipfile.ZIP_STORED) as dst:
+        for item in src.infolist():
+            dst.writestr(item.filename, src.read(item.filename))
+    data = bytearray((folder / "crc.npz").read_bytes())
+    data[200] ^= 0xFF  # inside the first member's data: a CRC error on reading
+    (folder / "crc.npz").write_bytes(bytes(data))
+    cases["corrupt member"] = folder / "crc.npz"
+    return cases
+
+
+@pytest.mark.parametrize("command", ["plot", "replay"])
+def test_unreadable_or_malformed_log_is_a_clear_error(study, tmp_path, capsys, command):
+    out, _ = study
+    for case, path in _malformed_logs(tmp_path / "logs", out / "with_rrc.npz").items():
+        code, _, stderr = run_cli(capsys, command, str(path), "--out", str(tmp_path / "out"))
+        assert code == 1, case
+        lines = stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("wbc-twmm: error:") and path.stem in lines[0], (case, stderr)
+
+
+def test_plot_and_replay_of_a_good_log(study, tmp_path, capsys):
+    out, _ = study
+    code, stdout, stderr = run_cli(capsys, "replay", str(out / "without_rrc.npz"), "--out", str(tmp_path / "r.html"))
+    assert code == 0, stderr
+    assert (tmp_path / "r.html").stat().st_size > 10_000 and "r.html" in stdout
+    logs = [str(out / "with_rrc.npz"), str(out / "without_rrc.npz")]
+    code, _, stderr = run_cli(capsys, "plot", *logs, "--out", str(tmp_path / "plots"))
+    assert code == 0, stderr
+    assert png_size(tmp_path / "plots" / "fig16_link1.png") == EXPECTED_PIXELS
+
+
+def test_analyze_prints_the_rrc_design_and_the_certificate(capsys):
+    code, stdout, stderr = run_cli(capsys, "analyze")
+    assert code == 0, stderr
+    assert "designed gains" in stdout and "closed-loop certificate" in stdout
+    assert len(re.findall(r"^  with(out)? RRC: (STABLE|UNSTABLE), spectral radius", stdout, flags=re.M)) == 2
+    # eq 15: ωa = sqrt(Kf/Ma) with Ma the link-side inertia beyond the joint (point masses at the link tips,
+    # nominal pose (0.5, -1.2, 0.0073), Table VII masses and lengths), computed here by hand
+    masses, lengths, pose = (1.06, 0.84, 0.5), (0.2, 0.2, 0.18), (0.5, -1.2, 0.0073)
+    row = next(line for line in stdout.splitlines() if line.strip().startswith("arm3"))
+    ma3 = masses[2] * lengths[2] ** 2
+    assert float(row.split()[1]) == pytest.approx(ma3, abs=1e-4)
+    angle = np.cumsum(pose)
+    tips = np.cumsum([[lengths[k] * np.sin(angle[k]), lengths[k] * np.cos(angle[k])] for k in range(3)], axis=0)
+    ma1 = sum(m * np.sum(tip**2) for m, tip in zip(masses, tips, strict=True))
+    row1 = next(line for line in stdout.splitlines() if line.strip().startswith("arm1"))
+    assert float(row1.split()[1]) == pytest.approx(ma1, abs=1e-4)
+
+
+def test_save_figure_writes_the_fixed_size(tmp_path):
+    log = RunLog({k: np.zeros((5, 2)) for k in ("cog", "cog_cmd")} | {"t": np.arange(5.0)}, {"status": "completed"})
+    path = save_figure(cog_figure({"a": log}, "z"), tmp_path / "sub" / "f.png")
+    assert png_size(path) == EXPECTED_PIXELS
+    with pytest.raises(ValueError, match="axis"):
+        cog_figure({"a": log}, "y")
+    with pytest.raises(ValueError, match="at least one"):
+        cog_figure({}, "x")
