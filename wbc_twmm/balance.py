@@ -134,35 +134,41 @@ class WheelStabiliser:
         gains: K_pd, K_vd, K_px, K_vx, K_p, K_v and the period.
         wheel_radius: R [m].
         interaction: −c_a/c_w of :func:`interaction_coefficients` (zeros disable the interactive term).
-        body_angle_command: θ0cmd [rad]; the paper uses 0 (its θ̇0cmd is 0 too).
+        lean_angle: body angle per unit forward acceleration [rad per m/s²]: θ0cmd = lean_angle·a*. The paper
+            commands θ0cmd = 0 (standing still, it is 0 here too); driving, the body leans the COG where the
+            acceleration needs it (:func:`cog_lean_per_acceleration` divided by the COG height).
     """
 
-    def __init__(
-        self, gains: Gains, wheel_radius: float, interaction: np.ndarray, body_angle_command: float = 0.0
-    ) -> None:
+    def __init__(self, gains: Gains, wheel_radius: float, interaction: np.ndarray, lean_angle: float = 0.0) -> None:
         self.gains = gains
         self.radius = wheel_radius
         self.interaction = np.asarray(interaction, dtype=float)
-        self.body_angle_command = body_angle_command
+        self.lean_angle = lean_angle
         self.angle_command = 0.0
         self.rate_command = 0.0
+        self.position_error_integral = 0.0
 
     def reset(self, wheel_angle: float, wheel_rate: float = 0.0) -> None:
         """Start the integrated command (eq 43) at the wheel's present state."""
         self.angle_command, self.rate_command = wheel_angle, wheel_rate
+        self.position_error_integral = 0.0
 
     def state_vector(self) -> np.ndarray:
-        """The integrated command (θw_cmd [rad], θ̇w_cmd [rad/s]) of eq 43."""
-        return np.array([self.angle_command, self.rate_command])
+        """The integrated command (θw_cmd [rad], θ̇w_cmd [rad/s]) of eq 43 and ∫(x − x_cmd)dt [m·s]."""
+        return np.array([self.angle_command, self.rate_command, self.position_error_integral])
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Restore a :meth:`state_vector`."""
         self.angle_command, self.rate_command = float(state[0]), float(state[1])
+        self.position_error_integral = float(state[2])
 
-    def drive_acceleration(
-        self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]
-    ) -> float:
-        """a* = ẍ_cmd + K_px·(x_cmd − x) + K_vx·(ẋ_cmd − ẋ) [m/s²], with x = R·θw.
+    def drive_feedback(self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]) -> float:
+        """Wheel acceleration feedback on the drive error [rad/s²], x = R·θw; advances the error's integral.
+
+        K_px·(x − x_cmd) + K_vx·(ẋ − ẋ_cmd) + K_ix·∫(x − x_cmd)dt.
+
+        The signs are those of an inverted pendulum on a cart (non-minimum phase): a robot behind its command first
+        backs its wheel to tilt the body forward, so K_px and K_vx are positive.
 
         Args:
             wheel_angle: absolute θw [rad].
@@ -170,8 +176,10 @@ class WheelStabiliser:
             drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
         """
         g, radius = self.gains, self.radius
-        x_cmd, v_cmd, a_cmd, _ = drive
-        return a_cmd + g.kpx * (x_cmd - radius * wheel_angle) + g.kvx * (v_cmd - radius * wheel_rate)
+        x_cmd, v_cmd, _, _ = drive
+        error = radius * wheel_angle - x_cmd
+        self.position_error_integral += g.period * error
+        return g.kpx * error + g.kvx * (radius * wheel_rate - v_cmd) + g.kix * self.position_error_integral
 
     def update(
         self,
@@ -179,7 +187,7 @@ class WheelStabiliser:
         body_rate: float,
         wheel_angle: float,
         wheel_rate: float,
-        acceleration: float,
+        drive: tuple[float, float, float, float],
         arm_acceleration: np.ndarray,
     ) -> float:
         """One control tick: the wheel acceleration reference θ̈w_ref [rad/s²].
@@ -189,14 +197,16 @@ class WheelStabiliser:
             body_rate: θ̇0 [rad/s] (gyro).
             wheel_angle: absolute θw [rad].
             wheel_rate: absolute θ̇w [rad/s].
-            acceleration: the desired forward acceleration a* of :meth:`drive_acceleration` [m/s²].
+            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
             arm_acceleration: the arm's acceleration references (θ̈1..θ̈3) [rad/s²] of this tick.
         """
         g = self.gains
+        _, _, acceleration, jerk = drive
         balance = (
-            g.kpd * (body_angle - self.body_angle_command)
-            + g.kvd * body_rate
+            g.kpd * (body_angle - self.lean_angle * acceleration)
+            + g.kvd * (body_rate - self.lean_angle * jerk)
             + acceleration / self.radius
+            + self.drive_feedback(wheel_angle, wheel_rate, drive)
             + float(self.interaction @ arm_acceleration)
         )
         self.rate_command += g.period * balance  # eq 43

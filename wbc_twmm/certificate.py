@@ -54,7 +54,7 @@ class Certificate:
 def closed_loop_eigenvalues(
     make_controller: Callable[[TwmmRobot], WholeBodyController],
     plant_robot: TwmmRobot,
-    tolerance: float = 1e-6,
+    tolerance: float = 3e-5,
     newton_steps: int = 6,
 ) -> Certificate:
     """Linearise plant + controller numerically through their real step functions.
@@ -64,7 +64,10 @@ def closed_loop_eigenvalues(
             ``lambda r: WholeBodyController(nominal_robot)``; it must not drive (``drive=None``) so that an
             equilibrium exists.
         plant_robot: the plant's model (the "true" robot).
-        tolerance: |z| − 1 below which an eigenvalue counts as marginal rather than unstable.
+        tolerance: ||z| − 1| up to which an eigenvalue counts as neutral (marginal) rather than unstable or
+            stable. The finite differences split a double eigenvalue at 1 (the robot's free position and speed,
+            when nothing feeds position back) by about ±1e-5, so growth rates below 0.03 s⁻¹ (time constants
+            above 33 s, longer than any run here) are reported as marginal.
         newton_steps: at most this many Newton steps toward the equilibrium.
     """
     plant = Plant(plant_robot, sensors=SensorParams(motor_encoder_resolution=0.0, wheel_encoder_resolution=0.0))
@@ -115,9 +118,10 @@ def closed_loop_eigenvalues(
     z = np.linalg.eigvals(jacobian(x))
     load(x)
     z = z[np.argsort(-np.abs(z))]
-    s = np.log(z.astype(complex)) / controller.gains.period
+    with np.errstate(divide="ignore", invalid="ignore"):  # z = 0: a state that the next tick overwrites
+        s = np.log(z.astype(complex)) / controller.gains.period
     marginal = int(np.sum(np.abs(np.abs(z) - 1.0) <= tolerance))
-    stable = bool(np.all(np.abs(z) < 1.0 + tolerance))
+    stable = bool(np.all(np.abs(z) <= 1.0 + tolerance))
     return Certificate(z, s, float(np.abs(z[0])), stable, marginal, residual)
 
 

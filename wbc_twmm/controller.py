@@ -127,13 +127,15 @@ class WholeBodyController:
         self._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
         self._rtob = ReactionTorqueObserver.for_arm(p, g.rtob_cutoff, ts)
         self._wheel_dob = DisturbanceObserver(self._wheel_inertia, self._wheel_kt, g.dob_cutoff, ts)
-        self._wheel = WheelStabiliser(g, p.wheel_radius, interaction_coefficients(robot, nominal))
+        self._lean = cog_lean_per_acceleration(robot, nominal)
+        self._wheel = WheelStabiliser(
+            g, p.wheel_radius, interaction_coefficients(robot, nominal), self._lean / self.cog_command[1]
+        )
         model = robot.model
         self._config = Configuration(model)
         self._cog_task = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
         self._cog_task.set_target(self.cog_command)
         self._cog_target, self._cog_rate_target = self.cog_command.copy(), np.zeros(2)
-        self._lean = cog_lean_per_acceleration(robot, nominal)
         self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
         self._rrc_task.set_target(self.arm_posture)
         self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
@@ -166,8 +168,7 @@ class WholeBodyController:
         wheel_rate = wheel_motor_rate + rate0
         wheel_angle = m.wheel_angle + theta0
         drive = (0.0, 0.0, 0.0, 0.0) if self.drive is None else self.drive.sample(m.t)
-        acceleration = self._wheel.drive_acceleration(wheel_angle, wheel_rate, drive)
-        self._cog_target[0] = self.cog_command[0] + self._lean * acceleration
+        self._cog_target[0] = self.cog_command[0] + self._lean * drive[2]
         self._cog_rate_target[0] = self._lean * drive[3]
         self._cog_task.set_target(self._cog_target, self._cog_rate_target)
         if not self._started:
@@ -184,7 +185,7 @@ class WholeBodyController:
             self._set_current_bounds(tau_dis)
         solution = self._stack.solve(self._config)
         qdd = solution.qdd_joints
-        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, acceleration, qdd[1:])
+        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, qdd[1:])
         wheel_dis = float(self._wheel_dob.update(m.wheel_current, wheel_motor_rate)[0])
         arm_current = np.clip((self._arm_inertia * qdd[1:] + tau_dis) / self._arm_kt, -self._arm_limit, self._arm_limit)
         wheel_current = (self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt

@@ -1,7 +1,8 @@
 """Controller gains: the paper's Tables VI and VII, and the set designed for this model.
 
 Units: K_hp [1/s²], K_hv [1/s] (eq 33); K_pn [1/s²], K_vn [1/s], K_r [1/(kg·m²)] (eq 37); K_pd [1/s²],
-K_vd [1/s] (eq 40); K_px [1/s²], K_vx [1/s] (the drive loop, an addition to the paper); K_p [1/s²],
+K_vd [1/s] (eq 40); K_px [rad/(s²·m)], K_vx [rad/(s·m)], K_ix [rad/(s³·m)] (the drive loop, an addition to
+the paper); K_p [1/s²],
 K_v [1/s] (eq 47). Observer cutoffs in rad/s, the control period in s.
 
 Every deviation from the paper's numbers is in :func:`designed` with its reason; ``docs/results.md`` has the
@@ -17,7 +18,6 @@ import numpy as np
 
 from .model import TwmmRobot
 from .observers import DEFAULT_DIFFERENTIATOR_CUTOFF, DEFAULT_DOB_CUTOFF, DEFAULT_RTOB_CUTOFF
-from .rrc import design_gains, effective_arm_inertia
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,9 @@ class Gains:
         kpd, kvd: passive-joint stabilisation through the wheel (eq 40).
         kpx, kvx: the drive loop: desired acceleration a* = ẍ_cmd + K_px·(x_cmd − x) + K_vx·(ẋ_cmd − ẋ), realised
             by leaning the COG and by the wheel's feed-forward (:mod:`wbc_twmm.balance`; not in the paper).
+        kix: integral of the drive-position error [rad/(s³·m)]. The COG task can hold the COG over the axle with
+            the body tilted, so a tilt and a position error can cancel in the wheel law and persist; the
+            integral removes the position error (the arm then holds a slightly tilted body).
         kp, kv: wheel position/velocity loop on the integrated command (eq 47).
         weights: diagonal W of the weighted pseudo-inverse over (θ0..θ3) (eq 30).
         differentiator_cutoff, dob_cutoff, rtob_cutoff: observer cutoffs.
@@ -46,6 +49,7 @@ class Gains:
     kvd: float = 22.6
     kpx: float = 0.0
     kvx: float = 0.0
+    kix: float = 0.0
     kp: float = 900.0
     kv: float = 48.0
     weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
@@ -99,15 +103,15 @@ def table_vii() -> Gains:
     )
 
 
-WHEEL_GAINS = {"kpd": 208.0, "kvd": 22.0, "kpx": 12.0, "kvx": 46.0}
-"""K_pd [1/s²], K_vd [1/s], K_px [rad/(s²·m)], K_vx [rad/(s·m)] of the default controller.
+WHEEL_GAINS = {"kpd": 208.0, "kvd": 35.0, "kpx": 20.0, "kvx": 60.0, "kix": 3.0}
+"""K_pd [1/s²], K_vd [1/s], K_px, K_vx, K_ix (drive loop) of the default controller.
 
-Found by ``docs/design_wheel_gains.py``: starting from Table VI's K_pd, K_vd, it maximises the decay rate of the
-slowest closed-loop mode of the full linearised loop (:mod:`wbc_twmm.certificate`: plant + observers + task stack
-+ wheel loop), with a penalty for damping ratios below 0.6 among the modes slower than 20 rad/s. A pole placement
-on the body + drive model with the arm held (:func:`wbc_twmm.wheel.linearise_passive_joint`) does not transfer:
-the COG task moves the arm to hold the COG over the axle, which takes most of the gravity instability out of the
-body and reverses the sign that the position feedback needs (``docs/controller.md``).
+Chosen with the closed-loop certificate (:mod:`wbc_twmm.certificate`: plant + observers + task stack + wheel loop
+linearised through the real step functions); ``docs/design_wheel_gains.py`` prints the scan that led here. A pole
+placement on the body + drive model with the arm held (:func:`wbc_twmm.wheel.linearise_passive_joint`) does not
+transfer: the COG task moves the arm to hold the COG over the axle, which takes most of the gravity instability
+out of the body, leaves a neutral tilt, and reverses the sign that position feedback needs
+(``docs/controller.md``).
 """
 
 
@@ -115,26 +119,26 @@ def designed(robot: TwmmRobot) -> Gains:
     """The gains this project uses by default, derived from the nominal model rather than copied.
 
     - COG PD K_hp = 900, K_hv = 60 (Tables VI/VII: critically damped at 30 rad/s).
-    - Null space per arm joint from eq 20 with the model's effective arm inertia M_a,k and stiffness K_k at the
-      nominal pose: K_r = 4/M_a, K_pn = ω_a², K_vn = 4·ω_a, ω_a = sqrt(K_k/M_a,k). (Table VII's K_r were tuned on
-      the real robot, whose inertias differ: docs/observers_rrc.md compares them.)
+    - Null space: eq 20's K_pn = ω_a², K_vn = 4·ω_a with ω_a the arm's lowest mode on this model
+      (:meth:`wbc_twmm.model.TwmmRobot.arm_modes`, 15.0 rad/s: Table VI's 225 and 60), and Table VI's K_r = 10.4.
+      Eq 20 applied per joint (K_r = 4/M_a,k = 15.8, 37.8, 247 with ω_a = 25 rad/s per joint) damps the arm as
+      well but, added unprojected by eq 31, its stiffer null-space PD fights the COG task and the vibration
+      reduction on the rough floor drops from 38% to 17% in x (docs/results.md).
     - Wheel: the paper's K_pd = 10.5 does not stabilise the body once eq 38's gravity sign is corrected; K_pd,
       K_vd and the drive-position gains are :data:`WHEEL_GAINS`, tuned on the full closed loop.
     - Eq 47's K_p = 900, K_v = 60 (Table VII).
     - W = diag(M_00, M_11, M_22, M_33) of the nominal mass matrix at the nominal pose, the virtual inertia of
       Section V-A.
     """
-    pose = np.array(robot.params.nominal_arm_pose)
-    inertia = effective_arm_inertia(robot, pose)
-    stiffness = np.array([a.stiffness for a in robot.params.arm])
-    rrc = design_gains(inertia, stiffness)
-    weights = robot.mass_matrix_diagonal(np.array([0.0, *pose]))
+    pose = np.array([0.0, *robot.params.nominal_arm_pose])
+    omega_a = float(robot.arm_modes(pose)[0])
+    weights = robot.mass_matrix_diagonal(pose)
     return Gains(
         khp=900.0,
         khv=60.0,
-        kpn=tuple(float(v) for v in rrc.kpn),
-        kvn=tuple(float(v) for v in rrc.kvn),
-        kr=tuple(float(v) for v in rrc.kr),
+        kpn=(omega_a**2,) * 3,
+        kvn=(4.0 * omega_a,) * 3,
+        kr=table_vi().kr,
         **WHEEL_GAINS,
         kp=900.0,
         kv=60.0,

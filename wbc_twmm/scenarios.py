@@ -13,6 +13,7 @@ import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
 from .balance import DriveProfile
+from .certificate import closed_loop_eigenvalues, warn_if_unstable
 from .controller import WholeBodyController
 from .gains import Gains
 from .logs import RunLog
@@ -31,8 +32,8 @@ PAPER_LINES = {
 }
 """Line number of Figs 11-12 -> (label, plant parameters, rrc)."""
 
-ROUGH_FLOOR_DURATION = 12.0
-"""Simulated time of the rough-floor run [s]: 1 s standing, the 8 s drive, 3 s to settle."""
+ROUGH_FLOOR_DURATION = 16.0
+"""Simulated time of the rough-floor run [s]: 1 s standing, the 8 s drive, 7 s to arrive and settle."""
 
 
 def rough_floor(
@@ -44,10 +45,14 @@ def rough_floor(
     gains: Gains | None = None,
     sensors: SensorParams | None = None,
     drive: DriveProfile | None = None,
+    nominal_params: RobotParams | None = None,
     progress: bool | str = False,
     on_tick=None,
 ) -> RunLog:
     """The rough-floor experiment (Section VII): drive 3.8 m over iron plates while balancing.
+
+    Gains other than the default are first checked with the closed-loop certificate; a set it calls unstable
+    gives an :class:`~wbc_twmm.certificate.UnstableGainsWarning` (the run still happens).
 
     Args:
         rrc: with resonance ratio control (``False``: the paper's baseline).
@@ -56,6 +61,7 @@ def rough_floor(
         method: stack method, ``"paper"``, ``"nullspace"`` or ``"qp"``.
         duration: simulated time [s].
         gains: controller gains (the designed set by default).
+        nominal_params: the controller's nominal robot (Table VII by default), e.g. with other current limits.
         sensors: the plant's sensor model.
         drive: the drive profile (3.8 m in 8 s from t = 1 s by default).
         progress: show a progress bar (a string is its label).
@@ -63,8 +69,14 @@ def rough_floor(
     """
     terrain = plates if isinstance(plates, Terrain) else (default_rough_floor() if plates is None else Terrain(plates))
     plant = Plant(load_robot(plant_params), terrain=terrain, sensors=sensors)
+    nominal_robot = load_robot(nominal_params)
+    if gains is not None:
+        certificate = closed_loop_eigenvalues(
+            lambda _: WholeBodyController(nominal_robot, gains, rrc=rrc), load_robot(plant_params)
+        )
+        warn_if_unstable(certificate, "rough_floor gains")
     controller = WholeBodyController(
-        load_robot(), gains, rrc=rrc, method=method, drive=DriveProfile() if drive is None else drive
+        nominal_robot, gains, rrc=rrc, method=method, drive=DriveProfile() if drive is None else drive
     )
     return simulate(
         plant,

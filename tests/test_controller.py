@@ -1,0 +1,194 @@
+"""The whole-body controller in closed loop: balance, certificate, sensor faults, and the paper's studies.
+
+The rough-floor runs (16 s simulated each) are shared between tests through module-scoped fixtures.
+"""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from wbc_twmm import load_robot
+from wbc_twmm.certificate import UnstableGainsWarning, closed_loop_eigenvalues
+from wbc_twmm.controller import SensorFault, WholeBodyController
+from wbc_twmm.gains import designed, table_vi, table_vii
+from wbc_twmm.params import RobotParams, heavier, longer
+from wbc_twmm.plant import Measurement, Plant
+from wbc_twmm.scenarios import metrics, rough_floor
+from wbc_twmm.simulation import simulate
+from wbc_twmm.terrain import flat_floor
+
+NOMINAL = load_robot()
+
+
+def _slowest_growth(certificate):
+    keep = np.abs(np.abs(certificate.eigenvalues) - 1.0) > 3e-5
+    return float(np.max(certificate.continuous[keep].real))
+
+
+def test_standing_still_balances_with_the_true_cog_on_its_command():
+    plant = Plant(load_robot(heavier()), terrain=flat_floor())  # the controller keeps the nominal model
+    log = simulate(plant, WholeBodyController(NOMINAL), 3.0)
+    assert log.status == "completed"
+    late = log["t"] > 2.0
+    assert np.max(np.abs(log["theta_body"][late])) < 0.02
+    np.testing.assert_allclose(log["cog"][late], log["cog_cmd"][late], atol=3e-3)
+    assert abs(log["x_wheel"][-1]) < 0.02
+
+
+def test_certificate_calls_designed_gains_stable_and_table_vii_unstable():
+    designed_cert = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL), load_robot())
+    assert designed_cert.stable and designed_cert.equilibrium_residual < 1e-8
+    assert _slowest_growth(designed_cert) < -0.1
+    paper = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL, table_vii()), load_robot())
+    assert not paper.stable
+    assert _slowest_growth(paper) > 0.03
+    # Table VI's K_pd = 80 stabilises the body (no drive loop: the position stays neutral)
+    vi = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL, table_vi()), load_robot())
+    assert vi.stable
+
+
+def test_certificate_agrees_with_simulation_about_an_unstable_set():
+    with pytest.warns(UnstableGainsWarning):
+        log = rough_floor(gains=table_vii(), duration=20.0)
+    tilt = np.abs(log["theta_body"])
+    assert log.status == "fell" or tilt[-1] > 10 * max(tilt[:1000].max(), 1e-4)
+
+
+def test_rrc_damps_the_arm_mode_in_the_linearised_loop():
+    def arm_mode_damping(rrc):
+        cert = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL, rrc=rrc), load_robot())
+        s = cert.continuous[np.abs(np.abs(cert.eigenvalues) - 1.0) > 3e-5]
+        near = s[(np.abs(s.imag) > 10.0) & (np.abs(s.imag) < 20.0)]  # modes around the arm's 15 rad/s
+        return np.min(-near.real / np.abs(near)) if near.size else 1.0
+
+    assert arm_mode_damping(False) < 0.05  # only the 2% structural damping
+    assert arm_mode_damping(True) > 0.3
+
+
+class _FaultyPlant(Plant):
+    def measure(self) -> Measurement:
+        m = super().measure()
+        if self.t > 0.5:
+            return replace(m, body_rate=math.nan)
+        return m
+
+
+def test_nan_sensor_value_stops_the_run_with_a_clear_status():
+    with pytest.raises(SensorFault, match="body_rate"):
+        WholeBodyController(NOMINAL).update(replace(Plant(NOMINAL).measure(), body_rate=math.nan))
+    log = simulate(_FaultyPlant(load_robot()), WholeBodyController(NOMINAL), 2.0)
+    assert log.status == "sensor_fault" and "body_rate" in log.metadata["status_detail"]
+    assert np.all(np.isfinite(log["command"]))
+
+
+def test_bad_controller_arguments():
+    with pytest.raises(ValueError, match="method"):
+        WholeBodyController(NOMINAL, method="magic")
+    with pytest.raises(ValueError, match="kpd"):
+        replace(designed(NOMINAL), kpd=math.nan)
+    with pytest.raises(ValueError, match="weights"):
+        replace(designed(NOMINAL), weights=(1.0, 0.0, 1.0, 1.0))
+
+
+# -- the rough-floor study, for each plant variant ------------------------------------------------------------
+PLANTS = {"nominal": RobotParams, "heavier": heavier, "longer": longer}
+
+
+@pytest.fixture(scope="module")
+def runs():
+    cache = {}
+
+    def get(plant, rrc):
+        if (plant, rrc) not in cache:
+            cache[plant, rrc] = rough_floor(rrc=rrc, plant_params=PLANTS[plant]())
+        return cache[plant, rrc]
+
+    return get
+
+
+def _xfail(plant, reason):
+    return pytest.param(plant, marks=pytest.mark.xfail(strict=True, reason=reason))
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_rough_floor_stays_up_and_arrives_with_rrc(runs, plant):
+    m = metrics(runs(plant, True))
+    assert m["status"] == "completed"
+    assert m["max_tilt"] < 0.3
+    assert abs(m["distance"] - 3.8) < 0.02
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_baseline_stays_up(runs, plant):
+    m = metrics(runs(plant, False))
+    assert m["status"] == "completed" and m["max_tilt"] < 0.3
+
+
+def _arrival(m):
+    return math.inf if math.isnan(m["arrival_time"]) else m["arrival_time"]
+
+
+@pytest.mark.parametrize(
+    "plant",
+    [
+        "nominal",
+        _xfail("heavier", "measured: with RRC the heavier robot arrives 0.9 s later (15.7 s vs 14.8 s)"),
+        "longer",
+    ],
+)
+def test_rrc_wheel_response_is_not_slower(runs, plant):
+    assert _arrival(metrics(runs(plant, True))) <= _arrival(metrics(runs(plant, False)))
+
+
+@pytest.mark.parametrize(
+    "plant",
+    [
+        "nominal",
+        _xfail("heavier", "the controller's τint uses the nominal masses: 19% of range on the heavier plant"),
+        _xfail("longer", "the controller's τint uses the nominal lengths: 63% of range on the longer plant"),
+    ],
+)
+def test_rtob_follows_the_true_reaction_torque_in_closed_loop(runs, plant):
+    assert metrics(runs(plant, True))["rtob_error"] < 0.10
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_rrc_halves_vertical_vibration(runs, plant):
+    with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))
+    assert with_rrc["vibration_z"] <= 0.5 * without["vibration_z"]
+
+
+HORIZONTAL = (
+    "measured: RRC lowers the 1 Hz high-passed COG x error by {}%, not 50%: most of it is the rigid balance mode "
+    "(about 1.5 Hz) excited by the plate edges, which RRC does not touch (docs/results.md)"
+)
+
+
+@pytest.mark.parametrize(
+    "plant", [_xfail("nominal", HORIZONTAL.format(38)), _xfail("heavier", HORIZONTAL.format(44)), "longer"]
+)
+def test_rrc_halves_horizontal_vibration(runs, plant):
+    with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))
+    assert with_rrc["vibration_x"] <= 0.5 * without["vibration_x"]
+
+
+def test_qp_matches_its_analytic_twin_when_no_bound_binds():
+    # the QP solves the strict hierarchy of eq 29 ("nullspace"); eq 31 ("paper") adds the null space unprojected
+    nullspace = metrics(rough_floor(method="nullspace", duration=6.0))
+    qp = metrics(rough_floor(method="qp", duration=6.0))
+    for key in ("cog_x_rms", "cog_z_rms", "wheel_rms", "max_tilt", "vibration_x"):
+        assert qp[key] == pytest.approx(nullspace[key], rel=0.01)
+
+
+def test_qp_respects_a_binding_current_limit_and_still_balances():
+    limit = 0.9  # A: below the ~1.3 A the arm draws on the rough floor
+    base = RobotParams()
+    limited = replace(base, arm=tuple(replace(a, current_limit=limit) for a in base.arm))
+    unlimited_peak = np.max(np.abs(rough_floor(method="qp", duration=6.0)["command"][:, :3]))
+    assert unlimited_peak > limit  # the limit does bind
+    log = rough_floor(method="qp", plant_params=limited, nominal_params=limited, duration=6.0)
+    assert log.status == "completed"
+    assert np.max(np.abs(log["command"][:, :3])) <= limit + 1e-9
+    assert np.max(np.abs(log["theta_body"])) < 0.3
