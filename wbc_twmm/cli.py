@@ -150,7 +150,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
         type=_duration_type,
         default=ROUGH_FLOOR_DURATION,
         metavar="S",
-        help="simulated time [s] (default: %(default)s: 1 s standing, the 8 s drive of 3.8 m, 3 s settling)",
+        help="simulated time [s] (default: %(default)s: 1 s standing, the 8 s drive of 3.8 m, then settling)",
     )
     p.add_argument("--method", choices=METHODS, default="paper", help="task-stack method (default: %(default)s)")
     which = p.add_mutually_exclusive_group()
