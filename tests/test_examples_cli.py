@@ -144,6 +144,21 @@ def test_a_run_that_fell_still_gets_its_figures_and_table(study, tmp_path, capsy
     assert any("fell at 0.40 s" in text for text in legend)
 
 
+def test_a_run_that_blew_up_is_measured_and_replayed_up_to_the_blow_up(study, tmp_path, capsys):
+    out, _ = study
+    log = RunLog.load(out / "with_rrc")
+    arrays = {k: v[:300].copy() for k, v in log.arrays.items()}
+    for key in ("q", "cog", "theta_body"):
+        arrays[key][-2:] = np.inf
+    RunLog(arrays, {**log.metadata, "status": "nonfinite"}).save(tmp_path / "blown")
+    code, stdout, stderr = run_cli(capsys, "replay", str(tmp_path / "blown.npz"))
+    assert code == 0, stderr
+    assert f"non-finite from t = {arrays['t'][-2]:.4f} s" in stdout and (tmp_path / "blown.html").is_file()
+    result = cli.run_metrics(RunLog.load(tmp_path / "blown"))
+    assert result["status"] == "nonfinite" and result["t_end"] == pytest.approx(arrays["t"][-1])
+    assert result["max_tilt"] == pytest.approx(np.max(np.abs(arrays["theta_body"][:-2])))
+
+
 # -- the command line -----------------------------------------------------------------------------------------------
 SUBCOMMANDS = [[], ["run"], ["run", "rough-floor"], ["run", "paper-sim"], ["replay"], ["plot"], ["analyze"], ["bench"]]
 
@@ -157,7 +172,9 @@ def test_help_of_every_subcommand(capsys, words):
 
 
 def test_entry_point_and_examples_answer_help():
+    script = Path(sys.executable).with_name("wbc-twmm")  # the console script pip installs beside python
     for command in (
+        *([[str(script), "--help"]] if script.is_file() else []),
         [sys.executable, "-m", "wbc_twmm.cli", "--help"],
         [sys.executable, str(ROOT / "examples" / "rough_floor.py"), "--help"],
         [sys.executable, str(ROOT / "examples" / "parameter_variation.py"), "--help"],

@@ -260,10 +260,23 @@ def _json_ready(value: object) -> object:
     return value
 
 
+def finite_prefix(log: RunLog) -> RunLog:
+    """``log`` up to its first row with a non-finite value in any array (all of it if there is none)."""
+    rows = np.column_stack([a.reshape(a.shape[0], -1) for a in log.arrays.values()])
+    finite = np.all(np.isfinite(rows), axis=1)
+    if finite.all():
+        return log
+    end = int(np.argmin(finite))
+    return RunLog({k: v[:end] for k, v in log.arrays.items()}, log.metadata)
+
+
 def run_metrics(log: RunLog) -> dict:
-    """:func:`wbc_twmm.scenarios.metrics` plus ``t_end``, the last simulated time [s], and ``status_detail``."""
+    """:func:`wbc_twmm.scenarios.metrics` plus ``t_end``, the last simulated time [s], and ``status_detail``.
+
+    The metrics of a run that blew up (status ``nonfinite``) cover its samples before the first non-finite one.
+    """
     return {
-        **metrics(log),
+        **metrics(finite_prefix(log)),
         "t_end": float(log["t"][-1]),
         "status_detail": str(log.metadata.get("status_detail", "")),
     }
@@ -490,17 +503,24 @@ def _terrain(metadata: dict, source: Path) -> Terrain:
         raise LogFormatError(f"{source}: bad 'terrain' in the metadata: {err}") from err
 
 
-def _save_log_replay(log: RunLog, path: Path, terrain: Terrain, fps: float = DEFAULT_FPS, source: Path | None = None):
-    robot = load_robot(_robot_params(log.metadata, source or path))
+def _save_log_replay(
+    log: RunLog, path: Path, terrain: Terrain, fps: float = DEFAULT_FPS, source: Path | None = None
+) -> Path:
+    """Write the replay of ``log`` to ``path``, up to its first non-finite sample (a run that blew up)."""
+    source = source or path
+    robot = load_robot(_robot_params(log.metadata, source))
     if "q" not in log.arrays:
-        raise LogFormatError(f"{source or path}: the log has no 'q' (configurations) to replay")
+        raise LogFormatError(f"{source}: the log has no 'q' (configurations) to replay")
     if log["q"].shape[1:] != (robot.model.nq,):
-        raise LogFormatError(f"{source or path}: 'q' has shape {log['q'].shape}, expected (N, {robot.model.nq})")
-    if not np.all(np.isfinite(log["q"])):
-        raise LogFormatError(f"{source or path}: 'q' holds non-finite values")
-    return save_replay(
-        path, robot, log["t"], log["q"], terrain=terrain, cog=log["cog"], cog_cmd=log["cog_cmd"], fps=fps
-    )
+        raise LogFormatError(f"{source}: 'q' has shape {log['q'].shape}, expected (N, {robot.model.nq})")
+    shown = finite_prefix(RunLog({k: log[k] for k in ("t", "q", "cog", "cog_cmd")}))
+    end = shown["t"].size
+    if end == 0:
+        raise LogFormatError(f"{source}: the first sample is not finite; nothing to replay")
+    if end < log["t"].size:
+        print(f"replay: {source} is non-finite from t = {log['t'][end]:.4f} s; the replay stops before it")
+    t, q, cog, cog_cmd = shown["t"], shown["q"], shown["cog"], shown["cog_cmd"]
+    return save_replay(path, robot, t, q, terrain=terrain, cog=cog, cog_cmd=cog_cmd, fps=fps)
 
 
 def replay_command(args: argparse.Namespace) -> int:
