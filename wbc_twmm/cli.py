@@ -137,7 +137,9 @@ def _lines_type(text: str) -> list[int]:
 
 
 def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("out/rough_floor"), help="output folder (default: %(default)s)")
+    p.add_argument(
+        "--out", type=Path, default=Path("out/rough_floor"), metavar="DIR", help="output folder (default: %(default)s)"
+    )
     p.add_argument(
         "--plates",
         type=_plates_type,
@@ -157,7 +159,9 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     which.add_argument("--no-rrc", action="store_true", help="only the run without resonance ratio control")
     which.add_argument("--rrc-only", action="store_true", help="only the run with resonance ratio control")
     p.add_argument("--view", action="store_true", help="live Meshcat view (prints its URL; paced to real time)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default: %(default)s)")
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the sensor noise of --noise (default: %(default)s)"
+    )
     p.add_argument(
         "--noise",
         action="store_true",
@@ -167,7 +171,9 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _add_paper_sim_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("out/paper_sim"), help="output folder (default: %(default)s)")
+    p.add_argument(
+        "--out", type=Path, default=Path("out/paper_sim"), metavar="DIR", help="output folder (default: %(default)s)"
+    )
     p.add_argument(
         "--lines",
         type=_lines_type,
@@ -180,9 +186,24 @@ def _add_paper_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
 
 
+_EXAMPLES = """examples:
+  wbc-twmm run rough-floor                      the main job: with and without RRC, to out/rough_floor/
+  wbc-twmm run rough-floor --duration 3 --view  a short run, watched live in a browser
+  wbc-twmm run paper-sim --lines 1,4            Figs 11-12, nominal robot with and without RRC
+  wbc-twmm plot out/rough_floor/with_rrc.npz    Figs 13-18 of one log
+  wbc-twmm replay out/rough_floor/with_rrc.npz  the HTML replay of one log
+  wbc-twmm analyze                              gains and closed-loop eigenvalues"""
+
+
 def build_parser(prog: str = "wbc-twmm") -> argparse.ArgumentParser:
     """The ``wbc-twmm`` argument parser with its subcommands."""
-    parser = _Parser(prog=prog, description=__doc__.split("\n")[0])
+    parser = _Parser(
+        prog=prog,
+        description="Whole-body control of a two-wheel mobile manipulator: run the paper's studies, replay and plot\n"
+        "their logs, analyse the gains, benchmark. 'wbc-twmm COMMAND --help' describes each command.",
+        epilog=_EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = commands.add_parser("run", help="run a study, write its logs, table, figures", description="Run a study.")
