@@ -92,6 +92,7 @@ class RunLog:
 
 def _atomic_write(path: Path, write) -> None:
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.chmod(temporary, 0o644)  # mkstemp makes it owner-only; a log is an ordinary file
     try:
         with os.fdopen(handle, "wb") as f:
             write(f)
