@@ -2,7 +2,9 @@
 
 Robots: the two-wheel mobile manipulator (COG task over θ0..θ3 relative to the axle + resonance ratio task on the
 arm, eq 31-37) and the Panda of example-robot-data (whole-body COM task + posture task on the 7 arm joints).
-Each tick gets a new state from a slowly varying trajectory, so the warm-started QPs do real iterations.
+Each tick gets a new state from a slowly varying trajectory, so the warm-started QPs do real iterations. No bound
+is active, so "qp" returns the analytic strict-priority solution without calling the solver (the equivalence is
+argued in ``TaskStack._qp_solve``); the solver's own time and its distance to that solution are printed as well.
 
 pink's ``solve_ik`` (velocity IK with proxqp) is timed on the Panda COM + posture problem for comparison if pink is
 importable. It is not a dependency of wbc_twmm; install it aside, without touching the project's environment:
@@ -78,16 +80,32 @@ def panda_case():
     return model, PANDA_ARM, [com, posture], states
 
 
-def time_stack(case, method: str, ticks: int) -> float:
+def time_stack(case, method: str, ticks: int, shortcut: bool = True) -> float:
     model, joints, levels, states = case
     config = Configuration(model)
     stack = TaskStack(model, levels, method=method, joints=joints)
+    stack._qp_shortcut = shortcut  # False: always call the QP solver (for comparison)
 
     def tick(q, v):
         config.update(q, v)
         stack.solve(config)
 
     return median_us(tick, states, ticks)
+
+
+def shortcut_gap(case) -> float:
+    """Largest |q̈_qp − q̈_qp-solver| over the trajectory [rad/s²]: the shortcut against the proxsuite solver."""
+    model, joints, levels, states = case
+    config = Configuration(model)
+    fast = TaskStack(model, levels, method="qp", joints=joints)
+    solver = TaskStack(model, levels, method="qp", joints=joints)
+    solver._qp_shortcut = False
+    gap = 0.0
+    for q, v in states:
+        config.update(q, v)
+        x = fast.solve(config).qdd_joints
+        gap = max(gap, float(np.abs(x - solver.solve(config).qdd_joints).max()))
+    return gap
 
 
 def time_pink(ticks: int) -> tuple[float | None, str]:
@@ -133,6 +151,10 @@ def main() -> None:
     print(header)
     for name, row in results.items():
         print(f"{name:<24}" + "".join(f"{row[m]:>13.1f}" for m in METHODS))
+    print("qp without the shortcut (the solver on every tick; no bound is active on these trajectories):")
+    for name, case in cases.items():
+        us = time_stack(case, "qp", args.ticks, shortcut=False)
+        print(f"  {name:<24}{us:>9.1f} µs, max |shortcut − solver| = {shortcut_gap(case):.1e} rad/s²")
     pink_us, label = time_pink(args.ticks)
     if pink_us is None:
         print(label)

@@ -1,7 +1,8 @@
 """Discrete-time observers for acceleration control (paper Section IV, eq 21-25).
 
 Three observers, each vectorised over joints (the arm: 3; the wheel motor: 1), run once per control period Ts
-with preallocated numpy state, an ``update(...)`` method returning an array and an explicit ``reset(...)``:
+with an ``update(...)`` method returning an array and an explicit ``reset(...)``. Their state is kept as Python
+floats: for a few joints that is several times faster than numpy's per-call overhead, with the same rounding.
 
 - :class:`PseudoDifferentiator`: velocity from sampled angles, g·s/(s+g), discretised with Tustin's rule
   (bilinear, no pre-warping): v[k] = α·v[k−1] + β·(θ[k] − θ[k−1]), α = (2 − gTs)/(2 + gTs), β = 2g/(2 + gTs).
@@ -83,8 +84,21 @@ def _size(value: float | np.ndarray) -> int:
     return 1 if array.ndim == 0 else array.shape[0]
 
 
+def _floats(value: float | np.ndarray, size: int) -> list[float]:
+    """``value`` (a scalar or an array of ``size``) as ``size`` Python floats.
+
+    The per-tick arithmetic of the observers runs on floats: for a few joints, array operations cost more in call
+    overhead than in work.
+    """
+    if isinstance(value, np.ndarray) and value.shape == (size,):
+        return value.tolist()
+    if isinstance(value, float):
+        return [value] * size
+    return np.broadcast_to(np.asarray(value, dtype=float), (size,)).tolist()
+
+
 class _Stateful:
-    """Exposes the dynamic state (the arrays named in ``_state_fields``) as one flat vector.
+    """Exposes the dynamic state (the float lists named in ``_state_fields``) as one flat vector.
 
     Used to linearise a closed loop numerically (:mod:`wbc_twmm.certificate`); not needed to run the observers.
     """
@@ -93,15 +107,15 @@ class _Stateful:
 
     def state_vector(self) -> np.ndarray:
         """The observer's internal state, concatenated (a copy)."""
-        return np.concatenate([getattr(self, name) for name in self._state_fields])
+        return np.array([x for name in self._state_fields for x in getattr(self, name)])
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Overwrite the internal state with a vector of :meth:`state_vector`'s layout."""
         start = 0
         for name in self._state_fields:
-            array = getattr(self, name)
-            array[:] = state[start : start + array.size]
-            start += array.size
+            size = len(getattr(self, name))
+            setattr(self, name, np.asarray(state[start : start + size], dtype=float).tolist())
+            start += size
 
 
 class PseudoDifferentiator(_Stateful):
@@ -127,16 +141,16 @@ class PseudoDifferentiator(_Stateful):
             raise ValueError(f"size must be at least 1, got {size!r}")
         self.cutoff = _cutoff(cutoff, n, self.period)
         gt = self.cutoff * self.period
-        self._alpha = (2.0 - gt) / (2.0 + gt)
-        self._beta = 2.0 * self.cutoff / (2.0 + gt)
-        self._previous = np.zeros(n)
-        self._velocity = np.zeros(n)
+        self._alpha = ((2.0 - gt) / (2.0 + gt)).tolist()
+        self._beta = (2.0 * self.cutoff / (2.0 + gt)).tolist()
+        self._previous = [0.0] * n
+        self._velocity = [0.0] * n
         self._primed = False
 
     @property
     def size(self) -> int:
         """Number of joints."""
-        return self._velocity.shape[0]
+        return len(self._velocity)
 
     def reset(self, position: float | np.ndarray | None = None, velocity: float | np.ndarray = 0.0) -> None:
         """Restart the filter.
@@ -146,23 +160,25 @@ class PseudoDifferentiator(_Stateful):
                 previous sample (no spurious step).
             velocity: the velocity estimate to start from [rad/s].
         """
-        self._velocity[:] = velocity
+        self._velocity = _floats(velocity, self.size)
         if position is None:
             self._primed = False
         else:
-            self._previous[:] = position
+            self._previous = _floats(position, self.size)
             self._primed = True
 
     def update(self, position: float | np.ndarray) -> np.ndarray:
         """Take the angle sample θ[k] [rad] and return the velocity estimate v[k] [rad/s] (a copy)."""
-        position = np.asarray(position, dtype=float)
+        position = _floats(position, len(self._velocity))
         if not self._primed:
-            self._previous[:] = position
+            self._previous = position
             self._primed = True
-        self._velocity *= self._alpha
-        self._velocity += self._beta * (position - self._previous)
-        self._previous[:] = position
-        return self._velocity.copy()
+        self._velocity = velocity = [
+            a * v + b * (x - p)
+            for a, b, v, x, p in zip(self._alpha, self._beta, self._velocity, position, self._previous, strict=True)
+        ]
+        self._previous = position
+        return np.array(velocity)
 
 
 class DisturbanceObserver(_Stateful):
@@ -194,39 +210,43 @@ class DisturbanceObserver(_Stateful):
         self.inertia = _per_joint("inertia", inertia, n)
         self.torque_constant = _per_joint("torque_constant", torque_constant, n)
         self.cutoff = _cutoff(cutoff, n, self.period)
-        self._decay = np.exp(-self.cutoff * self.period)
-        self._gain = 1.0 - self._decay
-        self._inertia_rate = self.inertia / self.period
-        self._estimate = np.zeros(n)
-        self._velocity = np.zeros(n)
-        self._disturbance = np.zeros(n)
+        decay = np.exp(-self.cutoff * self.period)
+        self._decay = decay.tolist()
+        self._gain = (1.0 - decay).tolist()
+        self._kt = self.torque_constant.tolist()
+        self._inertia_rate = (self.inertia / self.period).tolist()
+        self._estimate = [0.0] * n
+        self._velocity = [0.0] * n
 
     @property
     def size(self) -> int:
         """Number of joints."""
-        return self._estimate.shape[0]
+        return len(self._estimate)
 
     def reset(self, velocity: float | np.ndarray = 0.0, estimate: float | np.ndarray = 0.0) -> None:
         """Restart at a known velocity [rad/s] with a given estimate [N·m] (both default to 0)."""
-        self._velocity[:] = velocity
-        self._estimate[:] = estimate
+        self._velocity = _floats(velocity, self.size)
+        self._estimate = _floats(estimate, self.size)
 
-    def _filter(self, current: np.ndarray, velocity: np.ndarray) -> None:
+    def _filter(self, current: list[float], velocity: list[float]) -> list[float]:
         # d = Ktn·I − Mn·Δθ̇/Ts, then self._velocity moves to θ̇[k]; the caller subtracts known torques from d.
-        d = self._disturbance
-        np.multiply(self.torque_constant, current, out=d)
-        d -= self._inertia_rate * (velocity - self._velocity)
-        self._velocity[:] = velocity
+        d = [
+            kt * i - mr * (v - vp)
+            for kt, i, mr, v, vp in zip(self._kt, current, self._inertia_rate, velocity, self._velocity, strict=True)
+        ]
+        self._velocity = velocity
+        return d
 
-    def _advance(self) -> np.ndarray:
-        self._estimate *= self._decay
-        self._estimate += self._gain * self._disturbance
-        return self._estimate.copy()
+    def _advance(self, disturbance: list[float]) -> np.ndarray:
+        self._estimate = estimate = [
+            a * e + g * d for a, e, g, d in zip(self._decay, self._estimate, self._gain, disturbance, strict=True)
+        ]
+        return np.array(estimate)
 
     def update(self, current: float | np.ndarray, velocity: float | np.ndarray) -> np.ndarray:
         """One control tick: τ̂dis[k] [N·m] from I[k] [A] (acting over the last interval) and θ̇[k] [rad/s]."""
-        self._filter(np.asarray(current, dtype=float), np.asarray(velocity, dtype=float))
-        return self._advance()
+        n = len(self._estimate)
+        return self._advance(self._filter(_floats(current, n), _floats(velocity, n)))
 
     @classmethod
     def for_arm(
@@ -263,8 +283,8 @@ class ReactionTorqueObserver(DisturbanceObserver):
     ) -> None:
         super().__init__(inertia, torque_constant, cutoff, period)
         self.viscous_friction = _per_joint("viscous_friction", viscous_friction, self.size, allow_zero=True)
-        self._known = np.zeros(self.size)
-        self._known_previous = np.zeros(self.size)
+        self._viscous = self.viscous_friction.tolist()
+        self._known_previous = [0.0] * self.size
         self._known_primed = False
 
     def reset(self, velocity: float | np.ndarray = 0.0, estimate: float | np.ndarray = 0.0) -> None:
@@ -287,20 +307,20 @@ class ReactionTorqueObserver(DisturbanceObserver):
             interactive_torque: τint[k] [N·m] (e.g. :func:`interactive_torque`); ``None`` means 0.
             friction: other known friction F[k] (e.g. Coulomb) [N·m]; ``None`` means 0.
         """
-        velocity = np.asarray(velocity, dtype=float)
-        known = self._known
-        np.multiply(self.viscous_friction, velocity, out=known)
+        n = len(self._estimate)
+        velocity = _floats(velocity, n)
+        known = [d * v for d, v in zip(self._viscous, velocity, strict=True)]
         if interactive_torque is not None:
-            known += interactive_torque
+            known = [k + t for k, t in zip(known, _floats(interactive_torque, n), strict=True)]
         if friction is not None:
-            known += friction
+            known = [k + f for k, f in zip(known, _floats(friction, n), strict=True)]
         if not self._known_primed:
-            self._known_previous[:] = known
+            self._known_previous = known
             self._known_primed = True
-        self._filter(np.asarray(current, dtype=float), velocity)
-        self._disturbance -= 0.5 * (known + self._known_previous)
-        self._known_previous[:] = known
-        return self._advance()
+        d = self._filter(_floats(current, n), velocity)
+        d = [x - 0.5 * (k + kp) for x, k, kp in zip(d, known, self._known_previous, strict=True)]
+        self._known_previous = known
+        return self._advance(d)
 
     @classmethod
     def for_arm(

@@ -23,6 +23,7 @@ The QPs are proxsuite dense QPs built at the first solve and warm-started on eve
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -148,21 +149,15 @@ class _Level:
         self.joint_space = self.single and isinstance(only, JointSpaceTask)
         self.unit_scale = bool(np.all(self.scale == 1.0))
         self.identity_order = self.full_joint_pos is not None and bool(np.all(self.full_joint_pos == np.arange(n)))
+        self.pending: tuple | None = None  # (jacobian, acceleration, drift, cols, drift?) not yet put in A, b
 
     def assemble(self, config: Configuration, cols: np.ndarray, drift: bool) -> None:
         """Update the tasks and fill A (scaled Jacobian columns of the stack's joints) and b (scaled targets)."""
+        self.pending = None
         if self.single:
             task = self.tasks[0]
             task.update(config)
-            if self.joint_space:
-                self.b = task.acceleration if self.unit_scale else task.acceleration * self.scale
-                return
-            A = task.jacobian.take(cols, axis=1)
-            b = task.acceleration - task.drift if drift else task.acceleration
-            if not self.unit_scale:
-                A *= self.scale[:, None]
-                b = b * self.scale
-            self.A, self.b = A, b
+            self.fill(task.jacobian, task.acceleration, task.drift, cols, drift)
             return
         for task, sl in zip(self.tasks, self.slices, strict=True):
             task.update(config)
@@ -173,6 +168,18 @@ class _Level:
                 rows = self.A[sl]
                 np.take(task.jacobian, cols, axis=1, out=rows)
                 rows *= scale[:, None]
+
+    def fill(self, jacobian: np.ndarray, acceleration: np.ndarray, drift_term: np.ndarray, cols, drift: bool) -> None:
+        """A and b of a single-task level from its task's (already updated) arrays."""
+        if self.joint_space:
+            self.b = acceleration if self.unit_scale else acceleration * self.scale
+            return
+        A = jacobian[:, cols] if isinstance(cols, slice) else jacobian.take(cols, axis=1)
+        b = acceleration - drift_term if drift else acceleration
+        if not self.unit_scale:
+            A = A * self.scale[:, None]
+            b = b * self.scale
+        self.A, self.b = A, b
 
     def reference(self) -> np.ndarray:
         """q̈_null in stack order, for a full-joint level (unscaled)."""
@@ -185,6 +192,9 @@ class _Level:
 
     def residual(self, x: np.ndarray) -> float:
         """‖J·q̈ + J̇·v − ẍ_des‖ over the level's rows, unscaled."""
+        if self.pending is not None:  # the fast path left A and b unassembled: build them from that tick's arrays
+            self.fill(*self.pending)
+            self.pending = None
         r = (self.A @ x - self.b) / self.scale
         return float(np.sqrt(r @ r))
 
@@ -286,6 +296,11 @@ class TaskStack:
         self._checked_model: int | None = id(model)
         self.last_solution: StackSolution | None = None
         self._generation = 0
+        idx = self.joints.idx_v
+        contiguous = bool(np.all(np.diff(idx) == 1))
+        self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+        self._qp_shortcut = True  # return the analytic solution when it is the QP's optimum (see _qp_solve)
+        self._fast = self._fast_plan()
 
     # -- solving ------------------------------------------------------------------------------------------------
     def solve(self, configuration: Configuration, qdd_other: np.ndarray | None = None) -> StackSolution:
@@ -306,8 +321,16 @@ class TaskStack:
             self._checked_model = id(configuration.model)
         qdd = np.zeros(self.model.nv) if qdd_other is None else finite_vector("qdd_other", qdd_other, self.model.nv)
         cols = self.joints.idx_v
-        for level in self.levels:
-            level.assemble(configuration, cols, self.drift)
+        if self._fast is not None:
+            solution = self._solve_fast(configuration, qdd)
+            if solution is not None:
+                return solution
+            for level in self.levels:  # the fast path declined after updating the tasks: assemble A and b
+                level.fill(*level.pending)
+                level.pending = None
+        else:
+            for level in self.levels:
+                level.assemble(configuration, cols, self.drift)
         dyn = self._dynamics(configuration, qdd) if self._dyn is not None else None
         bounds = None
         if self._limits is not None:
@@ -332,11 +355,104 @@ class TaskStack:
             notes.extend(self._violations(x, bounds, tau))
         if status is Status.SOLVED and notes:
             status = Status.DEGRADED
+        return self._finish(qdd, x, tau, status, notes)
+
+    def _finish(self, qdd: np.ndarray, x: np.ndarray, tau: np.ndarray | None, status: Status, notes: list[str]):
         self._generation += 1
         message = "; ".join(notes) if notes else "all levels solved"
         solution = StackSolution(qdd, x, tau, status, message, self, self._generation)
         self.last_solution = solution
         return solution
+
+    # -- fast path: one primary of 1-2 rows, optionally a reference on every joint, closed-form 2x2 inverse ------
+    def _fast_plan(self) -> tuple[int, np.ndarray | None] | None:
+        """Whether :meth:`_solve_fast` applies: ``(primary rows, W⁻¹ diagonal or None)``, else ``None``.
+
+        It applies to "paper", "nullspace" and (without dynamics) "qp" stacks whose first level is one task of one
+        or two rows that may move every stack joint, followed by nothing or by one joint-space task on every
+        stack joint (a q̈_null reference, eq 29 and 31): the paper's COG + RRC stack.
+        """
+        first, rest = self.levels[0], self.levels[1:]
+        if self.method == "qp-weighted" or self._dyn is not None:
+            return None
+        if not first.single or first.joint_space or len(first.excluded) or first.m > 2:
+            return None
+        if len(rest) > 1 or (rest and rest[0].full_joint_pos is None):
+            return None
+        return first.m, None if self._unit_weights else self._w_inv
+
+    def _solve_fast(self, configuration: Configuration, qdd: np.ndarray) -> StackSolution | None:
+        """The same solution as the general path, with fewer array operations (closed-form gram inverse).
+
+        The gram matrix J·W⁻¹·Jᵀ is inverted in closed form when its smallest eigenvalue is at least ε² (the
+        undamped case of :func:`~wbc_twmm.tasks.linalg.weighted_pinv`, same test); otherwise, or when a QP bound
+        is active, it returns ``None`` after updating the tasks, and :meth:`solve` continues on the general path.
+        """
+        m, w_inv = self._fast
+        cols = self._cols
+        first = self.levels[0]
+        task = first.tasks[0]
+        task.update(configuration)
+        jac, acc, drift_term = task.jacobian, task.acceleration, task.drift
+        first.pending = (jac, acc, drift_term, cols, self.drift)
+        phi = None
+        if len(self.levels) > 1:
+            second = self.levels[1]
+            ref_task = second.tasks[0]
+            ref_task.update(configuration)
+            second.pending = (ref_task.jacobian, ref_task.acceleration, ref_task.drift, cols, self.drift)
+            phi = second.reference()
+        A = jac[:, cols] if isinstance(cols, slice) else jac.take(cols, axis=1)
+        b = acc - drift_term if self.drift else acc
+        if not first.unit_scale:
+            A = A * first.scale[:, None]
+            b = b * first.scale
+        jw = A if w_inv is None else A * w_inv
+        eps2 = self.threshold * self.threshold
+        if m == 1:
+            g = float(jw[0].dot(A[0]))
+            if not g >= eps2:
+                return None
+            pinv = jw[0] / g  # the exact (undamped) inverse, a row: J⁺ = pinv[:, None]
+            x = pinv * float(b[0])
+            if phi is not None:
+                if self.method == "paper":
+                    x = x + phi
+                else:  # eq 29: x + step − J⁺·J·step, step = φ − x
+                    step = phi - x
+                    x = x + step - pinv * float(A[0].dot(step))
+        else:
+            (a, c01), (_, c) = jw.dot(A.T).tolist()
+            if not 0.5 * (a + c) - math.hypot(0.5 * (a - c), c01) >= eps2:
+                return None
+            det = a * c - c01 * c01
+            i00, i01, i11 = c / det, -c01 / det, a / det  # the 2x2 inverse in closed form
+            t0, t1 = b.tolist()
+            x = np.dot((i00 * t0 + i01 * t1, i01 * t0 + i11 * t1), jw)
+            if phi is not None:
+                if self.method == "paper":  # eq 31
+                    x = x + phi
+                else:  # eq 29: x + step − J⁺·J·step, step = φ − x
+                    step = phi - x
+                    s0, s1 = A.dot(step).tolist()
+                    x = x + step - np.dot((i00 * s0 + i01 * s1, i01 * s0 + i11 * s1), jw)
+        notes: list[str] = []
+        if self._limits is not None:
+            lb, ub, relaxed = self._limits.acceleration_bounds(
+                configuration.q[self.joints.idx_q], configuration.v[self.joints.idx_v]
+            )
+            pairs = list(zip(lb.tolist(), x.tolist(), ub.tolist(), strict=True))
+            if self.method == "qp":
+                if not self._qp_shortcut or relaxed.any() or not all([lo <= u <= hi for lo, u, hi in pairs]):
+                    return None  # a bound is active (or relaxed): the QP has work to do
+            elif not all([lo - 1e-9 <= u <= hi + 1e-9 for lo, u, hi in pairs]):
+                notes.append(f"acceleration/position/velocity bounds violated (method {self.method!r} ignores them)")
+        elif self.method == "qp" and not self._qp_shortcut:
+            return None
+        for level in self.levels:
+            level.damped = False
+        qdd[cols] = x
+        return self._finish(qdd, x, None, Status.DEGRADED if notes else Status.SOLVED, notes)
 
     def _dynamics(self, configuration: Configuration, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(M, h, bias): bias = h + M·q̈ of the joints outside the stack (their accelerations are given)."""
@@ -469,6 +585,13 @@ class TaskStack:
         # level's optimum, so the regularisation then biases nothing; otherwise it picks the closest optimum.
         targets: list[np.ndarray] = []
         self._nullspace(targets)
+        # Shortcut. Without dynamics, movable_joints restrictions or damping, the final analytic solution x lies in
+        # the set of minimisers of every level (given the levels above) of the unbounded hierarchy. If x also lies
+        # within the bounds, each bounded QP reaches the unbounded optimum, so its equalities for the levels below
+        # are the unbounded ones; the last QP then has x as its unique minimiser (least squares optimal, tie-break
+        # term zero). So x is the QP hierarchy's answer, obtained without calling the solver.
+        if self._qp_shortcut and self._analytic_is_optimal(dyn, targets[-1], lb, ub):
+            return targets[-1], Status.SOLVED
         x_prev = np.zeros(n)
         status = Status.SOLVED
         for k, (level, qp) in enumerate(zip(self.levels, self._qps, strict=True)):
@@ -499,6 +622,12 @@ class TaskStack:
         if res > 1e-6 * (1.0 + float(np.abs(primary.b / primary.scale).max())):
             notes.append(f"bounds active: primary {primary.name!r} residual {res:.3g} (task unit/s²)")
         return x_prev, status
+
+    def _analytic_is_optimal(self, dyn, x: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool:
+        """Whether the strict-priority solution ``x`` is the hierarchical QP's solution (see :meth:`_qp_solve`)."""
+        if dyn is not None or any(len(lv.excluded) or lv.damped for lv in self.levels):
+            return False
+        return lb is None or bool(np.all((lb <= x) & (x <= ub)))
 
     def _fallback(self, name: str, level: int, lb, ub, notes: list[str]) -> tuple[np.ndarray, Status]:
         x = self._nullspace()
@@ -538,7 +667,7 @@ class TaskStack:
         upper = np.asarray(upper, dtype=float)
         if lower.shape != (self.n,) or upper.shape != (self.n,):
             raise ValueError(f"acceleration bounds must have shape ({self.n},)")
-        if np.isnan(lower).any() or np.isnan(upper).any() or (lower > upper).any():
+        if not (lower <= upper).all():  # also false for a NaN
             raise ValueError(f"acceleration bounds must be ordered numbers, got {lower} .. {upper}")
         self._limits.qdd_lo[:] = lower
         self._limits.qdd_hi[:] = upper

@@ -71,6 +71,8 @@ class CoMTask(Task):
         self.position = np.zeros(self.dim)
         self.velocity = np.zeros(self.dim)
         self._target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._bound: Configuration | None = None
+        self._views: tuple[np.ndarray, ...] = ()
 
     def _joint_id(self, model: pin.Model, field: str, joint: str) -> int:
         if not isinstance(joint, str) or joint == "universe" or not model.existJointName(joint):
@@ -98,24 +100,40 @@ class CoMTask(Task):
         pos, jac, _ = self._kinematics(configuration)
         return pos[self._rows], (jac @ configuration.v)[self._rows]
 
-    def _kinematics(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x [m], J [m/rad], J̇·v [m/s²]) on all three axes, relative to the chosen origin."""
+    def _bind(self, configuration: Configuration) -> None:
+        """Keep views of the ``configuration.data`` entries read every tick (they alias Pinocchio's Data)."""
         data = configuration.data
+        root, origin = self.root_id, self.origin_id
+        placement = data.oMi[root]
+        self._views = (
+            data.com[root],
+            data.acom[root],
+            placement.rotation,
+            placement.translation,
+            None if origin is None else data.oMi[origin].translation,
+        )
+        self._bound = configuration
+
+    def _kinematics(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x [m], J [m/rad], J̇·v [m/s²]) on all three axes, relative to the chosen origin (fresh arrays)."""
+        if configuration is not self._bound:
+            self._bind(configuration)
+        com, acom, rot, trans, origin_trans = self._views
         root, origin = self.root_id, self.origin_id
         jac = configuration.com_jacobian(root)
         if root == 0:
-            pos, acc = data.com[0].copy(), data.acom[0].copy()
+            pos, acc = com.copy(), acom.copy()
         else:
             # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i, about its origin.
-            placement = data.oMi[root]
-            rot = placement.rotation
-            pos = rot @ data.com[root] if origin == root else placement.act(data.com[root])
-            acc = rot @ data.acom[root]
+            pos = rot.dot(com)
+            if origin != root:
+                pos += trans
+            acc = rot.dot(acom)
         if origin is not None:
             if origin != root:
-                pos = pos - data.oMi[origin].translation
+                pos -= origin_trans
             jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
-            acc = acc - pin.getClassicalAcceleration(self.model, data, origin, pin.LOCAL_WORLD_ALIGNED).linear
+            acc -= pin.getClassicalAcceleration(self.model, configuration.data, origin, pin.LOCAL_WORLD_ALIGNED).linear
         return pos, jac, acc
 
     def update(self, configuration: Configuration) -> None:
@@ -126,9 +144,9 @@ class CoMTask(Task):
         pos, jac, acc = self._kinematics(configuration)
         rows = self._rows
         self.jacobian = jac = jac[rows]
-        self.position = pos[rows]
-        self.velocity = jac @ configuration.v
+        self.position = pos = pos[rows]
+        self.velocity = vel = jac.dot(configuration.v)
         self.drift = acc[rows]
-        self.error = error = target[0] - self.position
-        self.error_rate = error_rate = target[1] - self.velocity
+        self.error = error = target[0] - pos
+        self.error_rate = error_rate = target[1] - vel
         self.acceleration = target[2] + self.kp * error + self.kd * error_rate

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -49,11 +51,17 @@ class Configuration:
         Raises:
             ValueError: wrong shape or non-finite entries.
         """
-        self.q[:] = finite_vector("q", q, self.model.nq)
+        q = np.asarray(q, dtype=float)
+        if q.shape != self.q.shape or not math.isfinite(q.dot(q)):
+            finite_vector("q", q, self.model.nq)  # raises the error that names the field
+        self.q[:] = q
         if v is None:
             self.v[:] = 0.0
         else:
-            self.v[:] = finite_vector("v", v, self.model.nv)
+            v = np.asarray(v, dtype=float)
+            if v.shape != self.v.shape or not math.isfinite(v.dot(v)):
+                finite_vector("v", v, self.model.nv)
+            self.v[:] = v
         self._refresh()
 
     def update_joints(self, joints: JointSubset, q: np.ndarray, v: np.ndarray) -> None:

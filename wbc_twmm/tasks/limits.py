@@ -95,12 +95,22 @@ class _CompiledLimits:
     v_max: np.ndarray
     horizon: float
 
+    def __post_init__(self) -> None:
+        # Without position and velocity limits the bounds are the acceleration bounds themselves (ordered, so
+        # never relaxed): returned without arithmetic on infinities.
+        self._acceleration_only = bool(
+            np.all(self.q_lo == -np.inf) and np.all(self.q_hi == np.inf) and np.all(self.v_max == np.inf)
+        )
+        self._never_relaxed = np.zeros(len(self.qdd_lo), dtype=bool)
+
     def acceleration_bounds(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(lb, ub, relaxed): bounds on q̈ [rad/s²] at state (q, v).
+        """(lb, ub, relaxed): bounds on q̈ [rad/s²] at state (q, v) (read-only arrays: do not modify them).
 
         ``relaxed`` marks joints whose position/velocity bound could not be met within the acceleration bounds;
         there only the acceleration bounds are kept.
         """
+        if self._acceleration_only:
+            return self.qdd_lo, self.qdd_hi, self._never_relaxed
         h = self.horizon
         with np.errstate(invalid="ignore"):
             drift = q + v * h
