@@ -28,13 +28,13 @@ def _slowest_growth(certificate):
 
 
 def test_standing_still_balances_with_the_true_cog_on_its_command():
-    # (the start-up transient rolls the robot a few cm; the drive loop's integral brings it back over ~10 s)
     plant = Plant(load_robot(), terrain=flat_floor())
-    log = simulate(plant, WholeBodyController(NOMINAL), 3.0)
+    log = simulate(plant, WholeBodyController(NOMINAL), 12.0)
     assert log.status == "completed"
     late = log["t"] > 2.0
     assert np.max(np.abs(log["theta_body"][late])) < 0.02
     np.testing.assert_allclose(log["cog"][late], log["cog_cmd"][late], atol=3e-3)
+    assert abs(log["x_wheel"][-1]) < 0.02  # the start-up transient rolls it; the drive loop's integral returns it
 
 
 def test_certificate_calls_designed_gains_stable_and_table_vii_unstable():
@@ -50,10 +50,17 @@ def test_certificate_calls_designed_gains_stable_and_table_vii_unstable():
 
 
 def test_certificate_agrees_with_simulation_about_an_unstable_set():
+    # Table VII's gains: the certificate finds a real mode at +0.075 1/s (a 13 s time constant): the robot, started
+    # with a 10 mrad tilt on a flat floor, balances for a while but runs away instead of standing still.
     with pytest.warns(UnstableGainsWarning):
-        log = rough_floor(gains=table_vii(), duration=20.0)
-    tilt = np.abs(log["theta_body"])
-    assert log.status == "fell" or tilt[-1] > 10 * max(tilt[:1000].max(), 1e-4)
+        rough_floor(gains=table_vii(), duration=0.2)
+    plant = Plant(load_robot(), terrain=flat_floor())
+    plant.reset(q_body_arm=np.array([0.01, *NOMINAL.params.nominal_arm_pose]))
+    log = simulate(plant, WholeBodyController(NOMINAL, table_vii()), 40.0)
+    assert np.max(np.abs(log["x_wheel"])) > 1.0
+    plant.reset(q_body_arm=np.array([0.01, *NOMINAL.params.nominal_arm_pose]))
+    log = simulate(plant, WholeBodyController(NOMINAL), 40.0)
+    assert np.max(np.abs(log["x_wheel"][-1000:])) < 0.02
 
 
 def test_rrc_damps_the_arm_mode_in_the_linearised_loop():
@@ -134,7 +141,7 @@ def _arrival(m):
     "plant",
     [
         "nominal",
-        _xfail("heavier", "measured: with RRC the heavier robot arrives 0.9 s later (15.7 s vs 14.8 s)"),
+        _xfail("heavier", "measured: with RRC the heavier robot arrives 0.13 s later (13.98 s vs 13.85 s)"),
         "longer",
     ],
 )
@@ -146,8 +153,8 @@ def test_rrc_wheel_response_is_not_slower(runs, plant):
     "plant",
     [
         "nominal",
-        _xfail("heavier", "the controller's τint uses the nominal masses: 19% of range on the heavier plant"),
-        _xfail("longer", "the controller's τint uses the nominal lengths: 63% of range on the longer plant"),
+        _xfail("heavier", "the controller's τint uses the nominal masses: 18% of range on the heavier plant"),
+        _xfail("longer", "the controller's τint uses the nominal lengths: 58% of range on the longer plant"),
     ],
 )
 def test_rtob_follows_the_true_reaction_torque_in_closed_loop(runs, plant):
@@ -167,7 +174,7 @@ HORIZONTAL = (
 
 
 @pytest.mark.parametrize(
-    "plant", [_xfail("nominal", HORIZONTAL.format(38)), _xfail("heavier", HORIZONTAL.format(44)), "longer"]
+    "plant", [_xfail("nominal", HORIZONTAL.format(39)), _xfail("heavier", HORIZONTAL.format(45)), "longer"]
 )
 def test_rrc_halves_horizontal_vibration(runs, plant):
     with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))

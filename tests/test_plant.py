@@ -37,6 +37,7 @@ def _conservative_params():
 def _energy_deviation(dt):
     plant = Plant(load_robot(_conservative_params()), dt=dt)
     plant.reset(q_body_arm=np.array([0.05, 0.5, -1.2, 0.0]), v_body_arm=np.array([0.0, 1.0, -1.0, 2.0]))
+    plant.apply(Command.zero())  # unforced: the reset's holding currents off
     e0 = sum(plant.energy().values())
     worst = 0.0
     for i in range(int(round(5.0 / dt))):

@@ -7,7 +7,8 @@ One tick, every control period Ts (1 ms by default), from a :class:`~wbc_twmm.pl
    encoder's plus the body's (the wheel motor sits in the body);
 2. a DOB per motor (eq 21-23) for acceleration control, and an RTOB per arm joint (eq 24-25) whose known torque
    τint is the nominal rigid model's gravity + Coriolis/centrifugal torque at the measured angles;
-3. the task stack over q = (θ0, θ1, θ2, θ3) with the measured (motor-side) angles, as the paper does: primary
+3. the task stack over q = (θ0, θ1, θ2, θ3) with the measured (motor-side) angles less each joint's static
+   deflection τint/K (the paper uses the motor angles as they are): primary
    the COG (G_x, G_z) by eq 33 with the weighted pseudo-inverse of eq 30, null space eq 35-37
    (q̈null⁰ = 0, PD on the arm joints minus K_r·τ̂reac); the method is ``"paper"`` (eq 31), ``"nullspace"``
    (eq 29's projection) or ``"qp"`` (the same hierarchy as QPs, with the motor current limits as
@@ -44,6 +45,11 @@ from .tasks import CoMTask, Configuration, JointLimits, ResonanceRatioTask
 
 METHODS = ("paper", "nullspace", "qp")
 """Stack methods the controller offers."""
+
+QP_TOLERANCE = 1e-7
+"""proxsuite's absolute KKT tolerance for ``method="qp"`` [rad/s²]: far below the accelerations' noise."""
+QP_MAX_ITER = 100
+"""Iteration limit per QP and tick. With bounds active, a 1e-10 tolerance made single solves run for seconds."""
 
 
 class SensorFault(ValueError):
@@ -117,6 +123,7 @@ class WholeBodyController:
         self.cog_command = robot.cog(nominal) if cog_command is None else np.asarray(cog_command, dtype=float)
         self._arm_inertia = np.array([a.rotor_inertia for a in p.arm])
         self._arm_kt = np.array([a.torque_constant for a in p.arm])
+        self._stiffness = np.array([a.stiffness for a in p.arm])
         self._arm_limit = np.array([a.current_limit for a in p.arm])
         self._wheel_inertia = wheel_motor_inertia(robot, nominal) if wheel_inertia is None else wheel_inertia
         self._wheel_kt = p.wheel_motor.torque_constant
@@ -139,6 +146,8 @@ class WholeBodyController:
         self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
         self._rrc_task.set_target(self.arm_posture)
         self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
+        self._reach = self._arm_kt * self._arm_limit / self._arm_inertia  # largest |q̈| the current allows
+        self._bounds = (np.full(4, -np.inf), np.full(4, np.inf))
         self._stack = TaskStack(
             model,
             [self._cog_task, self._rrc_task],
@@ -146,6 +155,8 @@ class WholeBodyController:
             joints=BODY_ARM_JOINTS,
             weights=np.array(g.weights),
             limits=self._limits,
+            eps_abs=QP_TOLERANCE,
+            max_iter=QP_MAX_ITER,
         )
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
@@ -171,14 +182,17 @@ class WholeBodyController:
         self._cog_target[0] = self.cog_command[0] + self._lean * drive[2]
         self._cog_rate_target[0] = self._lean * drive[3]
         self._cog_task.set_target(self._cog_target, self._cog_rate_target)
-        if not self._started:
-            self.reset_wheel_command(m)
         q, v = self._q, self._v
         q[self._qi[0]], v[self._vi[0]] = theta0, rate0
         q[self._qi[1:]], v[self._vi[1:]] = m.motor_angles, motor_rate
-        self._config.update(q, v)
-        tau_dis = self._arm_dob.update(m.arm_currents, motor_rate)
         tau_int = pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self.robot.v_arm]
+        # The links sag behind the motors by the spring's static load: estimate their angles from the nominal
+        # stiffness (the paper uses the motor angles as they are, which puts the COG off by ~1 mm here).
+        q[self._qi[1:]] -= tau_int / self._stiffness
+        self._config.update(q, v)
+        if not self._started:
+            self._start(m, tau_int)
+        tau_dis = self._arm_dob.update(m.arm_currents, motor_rate)
         tau_reac = self._rtob.update(m.arm_currents, motor_rate, tau_int)
         self._rrc_task.set_reaction_torque(tau_reac)
         if self._limits is not None:
@@ -202,6 +216,14 @@ class WholeBodyController:
         )
         return Command(arm_current, wheel_current)
 
+    def _start(self, m: Measurement, tau_int: np.ndarray) -> None:
+        """First tick: start the observers as if the robot had been at rest with the measured currents."""
+        held = self._arm_kt * m.arm_currents
+        self._arm_dob.reset(0.0, held)
+        self._rtob.reset(0.0, held - tau_int)
+        self._wheel_dob.reset(0.0, self._wheel_kt * m.wheel_current)
+        self.reset_wheel_command(m)
+
     def reset_wheel_command(self, m: Measurement) -> None:
         """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest."""
         self._wheel.reset(m.wheel_angle + m.body_angle, 0.0)
@@ -209,11 +231,10 @@ class WholeBodyController:
 
     def _set_current_bounds(self, tau_dis: np.ndarray) -> None:
         """Acceleration bounds that keep the arm currents within their limits: |Mn·q̈ + τ̂dis| ≤ Ktn·I_max."""
-        reach = self._arm_kt * self._arm_limit
-        lo = np.full(4, -np.inf)
-        hi = np.full(4, np.inf)
-        lo[1:] = (-reach - tau_dis) / self._arm_inertia
-        hi[1:] = (reach - tau_dis) / self._arm_inertia
+        lo, hi = self._bounds
+        shift = tau_dis / self._arm_inertia
+        np.subtract(-self._reach, shift, out=lo[1:])
+        np.subtract(self._reach, shift, out=hi[1:])
         self._stack.set_acceleration_bounds(lo, hi)
 
     # -- state, for the closed-loop certificate ----------------------------------------------------------------
@@ -235,6 +256,14 @@ class WholeBodyController:
 
 
 def _check_measurement(m: Measurement) -> None:
+    motors, currents = m.motor_angles, m.arm_currents
+    scalars = m.t + m.wheel_angle + m.body_angle + m.body_rate + m.wheel_current
+    if (
+        getattr(motors, "shape", None) == (3,)
+        and getattr(currents, "shape", None) == (3,)
+        and math.isfinite(scalars + float(motors @ motors) + float(currents @ currents))
+    ):
+        return  # the common case, in one test; the loops below name the faulty channel
     for name in ("t", "wheel_angle", "body_angle", "body_rate", "wheel_current"):
         if not math.isfinite(getattr(m, name)):
             raise SensorFault(f"sensor value {name} is not finite: {getattr(m, name)!r}")

@@ -241,9 +241,10 @@ class Plant:
     ) -> None:
         """Put the robot at rest-like initial conditions.
 
-        The wheel is set on the terrain at x with the static contact deflection, and each motor is wound up so
-        that its spring holds the link against gravity: the robot starts in equilibrium apart from the
-        (unstable) balance of the body.
+        The wheel is set on the terrain at x with the static contact deflection, each motor is wound up so that
+        its spring holds the link against gravity, and the arm amplifiers start out delivering the currents that
+        hold that preload (motors energised, as a robot is switched on before it is let go): the robot starts
+        in equilibrium apart from the (unstable) balance of the body.
 
         Args:
             q_body_arm: (θ0, θ1, θ2, θ3) [rad]; upright body and the nominal arm pose by default.
@@ -269,7 +270,7 @@ class Plant:
         self.motor_velocity[:] = self.v[self._arm]
         self.t = 0.0
         self._last_command = None
-        self.apply(Command.zero())
+        self.apply(Command(gravity[self._arm] / self._arm_kt, 0.0))
         self._contact_force(self.q.tolist(), self.v.tolist())
 
     # -- dynamics --------------------------------------------------------------------------------------------
