@@ -2,7 +2,7 @@
 
 For each method ("paper", "nullspace", "qp"):
 
-1. a 12 s closed-loop run on the rough floor with the default drive profile (:func:`wbc_twmm.simulation.simulate`,
+1. a closed-loop run on the rough floor with the default drive profile (:func:`wbc_twmm.simulation.simulate`,
    plant + controller + logging), timed as a whole: its real-time factor is simulated time / wall time. Every
    ``WholeBodyController.update`` of the run is timed as well (median over the run: the tick as it runs in the loop);
 2. the run's measurements are replayed into a fresh controller, which reproduces the run's commands exactly (the

@@ -1,16 +1,16 @@
 """Stabilisation of the passive joint through the wheel (paper Section V-B, eq 38-47), and the drive profile.
 
-Driving: the robot accelerates by leaning its COG ahead of the axle. The drive loop turns the position error into
-a desired acceleration a* = ẍ_cmd + K_px·(x_cmd − x) + K_vx·(ẋ_cmd − ẋ); the controller shifts the COG command
-by :func:`cog_lean_per_acceleration`·a* (the arm does the leaning, as the primary task) and the wheel gets a*/R
-as feed-forward. With the COG where the acceleration needs it, the body's own balance is undisturbed; eq 40
-keeps it upright. (The paper does not say how its robot was driven over the 3.8 m.)
+Driving: the robot accelerates by leaning its COG ahead of the axle. For the drive profile's acceleration ẍ_cmd the
+controller shifts the COG command by :func:`cog_lean_per_acceleration`·ẍ_cmd and the body-angle command of eq 40
+by the same lean over the COG height, and the wheel gets ẍ_cmd/R as feed-forward: along the profile every loop
+agrees. Feedback on the position error (with an integral) makes the robot arrive. (The paper does not say how
+its robot was driven over the 3.8 m.)
 
 One tick of :class:`WheelStabiliser`:
 
-1. eq 40 with the gravity sign of eq 38 corrected (see ``docs/errata.md``) and the drive feed-forward:
-   θ̈w* = K_pd·(θ0 − θ0cmd) + K_vd·(θ̇0 − θ̇0cmd) + a*/R + θ̈w,int, where θ̈w,int cancels the arm's reaction on
-   the body (eq 40's last term, see :func:`interaction_coefficients`);
+1. eq 40 with the gravity sign of eq 38 corrected (see ``docs/errata.md``), the drive feed-forward and feedback:
+   θ̈w* = K_pd·(θ0 − θ0cmd) + K_vd·(θ̇0 − θ̇0cmd) + ẍ_cmd/R + (drive feedback) + θ̈w,int, where θ̈w,int cancels
+   the arm's reaction on the body (eq 40's last term, see :func:`interaction_coefficients`);
 2. eq 43-44: θ̇w_cmd and θw_cmd integrate θ̈w*;
 3. eq 45-47 in wheel angles: θ̈w_ref = θ̈w* + K_p·(θw_cmd − θw) + K_v·(θ̇w_cmd − θ̇w). The feed-forward θ̈w* is
    not printed in eq 47; without it the wheel lags its own command by the PD's time constant.

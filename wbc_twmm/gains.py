@@ -29,8 +29,8 @@ class Gains:
         kpn, kvn: null-space joint PD per arm joint (eq 37).
         kr: reaction-torque feedback per arm joint (eq 37); zero disables RRC.
         kpd, kvd: passive-joint stabilisation through the wheel (eq 40).
-        kpx, kvx: the drive loop: desired acceleration a* = ẍ_cmd + K_px·(x_cmd − x) + K_vx·(ẋ_cmd − ẋ), realised
-            by leaning the COG and by the wheel's feed-forward (:mod:`wbc_twmm.balance`; not in the paper).
+        kpx, kvx: wheel feedback on the drive error, K_px·(x − x_cmd) + K_vx·(ẋ − ẋ_cmd) (positive: a robot
+            behind its command first backs its wheel to tilt forward; :mod:`wbc_twmm.balance`, not in the paper).
         kix: integral of the drive-position error [rad/(s³·m)]. The COG task can hold the COG over the axle with
             the body tilted, so a tilt and a position error can cancel in the wheel law and persist; the
             integral removes the position error (the arm then holds a slightly tilted body).
