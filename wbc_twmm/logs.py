@@ -96,14 +96,22 @@ def _atomic_write(path: Path, write) -> None:
     try:
         with os.fdopen(handle, "wb") as f:
             write(f)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write a text file atomically (used for summaries and replays)."""
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write a file atomically (temporary file in the same folder, fsync, ``os.replace``); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(path, lambda f: f.write(text.encode()))
+    _atomic_write(path, lambda f: f.write(data))
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write a UTF-8 text file atomically (summaries, replays)."""
+    return atomic_write_bytes(path, text.encode("utf-8"))

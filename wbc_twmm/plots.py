@@ -13,15 +13,13 @@ label -> :class:`~wbc_twmm.logs.RunLog` and drawn in its order, one colour each.
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from .logs import RunLog
+from .logs import RunLog, atomic_write_bytes
 
 FIGURE_SIZE = (8.0, 6.0)
 """Figure size [inch]."""
@@ -163,19 +161,9 @@ def link_angle_figure(runs: Mapping[str, RunLog], link: int, title: str | None =
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as a PNG of :data:`PIXELS` to ``path`` atomically (temporary file, then ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=DPI)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as f:
-            f.write(buffer.getvalue())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_bytes(path, buffer.getvalue())
 
 
 def rough_floor_figures(runs: Mapping[str, RunLog], out_dir: str | Path, prefix: str = "") -> list[Path]:

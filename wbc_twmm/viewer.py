@@ -48,6 +48,7 @@ from meshcat.animation import Animation
 from meshcat.servers.tree import SceneTree
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
+from .logs import atomic_write_text
 from .model import TwmmRobot, urdf_text
 from .terrain import Terrain
 
@@ -364,19 +365,7 @@ def save_replay(path: str | Path, robot: TwmmRobot, t: Any, q: Any, **kwargs: An
     Returns:
         The path written.
     """
-    path = Path(path)
-    html = replay_html(robot, t, q, **kwargs)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(html)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return path
+    return atomic_write_text(path, replay_html(robot, t, q, **kwargs))
 
 
 # -- live server -------------------------------------------------------------------------------------------------
