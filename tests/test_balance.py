@@ -1,0 +1,72 @@
+"""The wheel stabiliser's model quantities against independent derivations, and the drive profile."""
+
+import numpy as np
+import pytest
+from test_dynamics_lagrange import _lagrangian_model
+
+from wbc_twmm import RobotParams, load_robot
+from wbc_twmm.balance import (
+    DriveProfile,
+    cog_lean_per_acceleration,
+    interaction_coefficients,
+    wheel_motor_inertia,
+)
+from wbc_twmm.params import longer
+
+POSE = np.array([0.0, *RobotParams().nominal_arm_pose])
+
+
+@pytest.mark.parametrize("params", [RobotParams(), longer()])
+def test_cog_lean_matches_newton_euler(params):
+    # Rigid upper body (mass M, COG (G_x, G_z) from the axle) not rotating while the robot accelerates at a:
+    # wheel: I_w·a/R = τ − F·R with F = M_tot·a, so τ = (I_w/R + M_tot·R)·a;
+    # upper body, moments about the accelerating axle: M·g·G_x − τ = M·a·G_z.
+    robot = load_robot(params)
+    gz = robot.cog(POSE)[1]
+    mass, total = params.upper_mass, params.upper_mass + params.wheel_mass
+    radius, inertia = params.wheel_radius, params.wheel_rotational_inertia
+    expected = (mass * gz + inertia / radius + total * radius) / (mass * params.gravity)
+    assert cog_lean_per_acceleration(robot, POSE) == pytest.approx(expected, rel=1e-9)
+
+
+def _reduced_mass(params):
+    mass_fn, _, _ = _lagrangian_model(params)
+    return np.array(mass_fn(0.0, *POSE, *np.zeros(5)), dtype=float)  # (θw, θ0..θ3), Lagrange
+
+
+def test_wheel_motor_inertia_matches_the_lagrangian_model():
+    params = RobotParams()
+    u = np.array([1.0, -1.0, 0.0, 0.0, 0.0])  # the motor's torque: +τ on the wheel, −τ on the body
+    expected = 1.0 / (u @ np.linalg.solve(_reduced_mass(params), u))
+    assert wheel_motor_inertia(load_robot(params), POSE) == pytest.approx(expected, rel=1e-9)
+
+
+def test_interaction_cancels_the_arms_effect_on_the_body():
+    # With θ̈w = c·q̈a from interaction_coefficients, the body's acceleration must not depend on q̈a: solve the
+    # Lagrangian dynamics for (τ, θ̈0) with prescribed θ̈w and q̈a and no torque on the body but the motor's −τ.
+    params = RobotParams()
+    M = _reduced_mass(params)
+    c = interaction_coefficients(load_robot(params), POSE)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        qdd_arm = rng.normal(size=3)
+        qdd_w = float(c @ qdd_arm)
+        # rows θw and θ0: M[i]·[θ̈w, θ̈0, q̈a] = (+τ, −τ); unknowns θ̈0 and τ
+        A = np.array([[M[0, 1], -1.0], [M[1, 1], 1.0]])
+        b = -np.array([M[0, 0] * qdd_w + M[0, 2:] @ qdd_arm, M[1, 0] * qdd_w + M[1, 2:] @ qdd_arm])
+        body_acc, _ = np.linalg.solve(A, b)
+        assert abs(body_acc) < 1e-9
+
+
+def test_drive_profile_is_consistent_and_ends_at_rest():
+    drive = DriveProfile(distance=3.8, duration=8.0, start=1.0)
+    assert drive.sample(0.5) == (0.0, 0.0, 0.0, 0.0)
+    assert drive.sample(drive.end + 1.0) == (3.8, 0.0, 0.0, 0.0)
+    h = 1e-5
+    for t in np.linspace(1.1, 8.9, 9):
+        x, v, a, j = drive.sample(t)
+        assert v == pytest.approx((drive.sample(t + h)[0] - drive.sample(t - h)[0]) / (2 * h), rel=1e-6)
+        assert a == pytest.approx((drive.sample(t + h)[1] - drive.sample(t - h)[1]) / (2 * h), rel=1e-5, abs=1e-9)
+        assert j == pytest.approx((drive.sample(t + h)[2] - drive.sample(t - h)[2]) / (2 * h), rel=1e-5, abs=1e-9)
+    with pytest.raises(ValueError, match="duration"):
+        DriveProfile(duration=0.0)
