@@ -4,7 +4,6 @@ import pytest
 from scipy.linalg import null_space
 from scipy.optimize import lsq_linear, minimize
 
-from wbc_twmm import load_robot
 from wbc_twmm.stack import Group, Status, TaskStack
 from wbc_twmm.tasks import (
     CoMTask,
@@ -14,7 +13,6 @@ from wbc_twmm.tasks import (
     JointLimits,
     PostureTask,
     ResonanceRatioTask,
-    load_panda,
 )
 
 BODY_ARM = ("body", "arm1", "arm2", "arm3")
@@ -22,16 +20,6 @@ ARM = BODY_ARM[1:]
 PANDA_ARM = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, 0.0])
 W = np.array([2.0, 1.0, 0.5, 0.25])  # a non-uniform joint weighting (eq 30)
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot()
-
-
-@pytest.fixture(scope="module")
-def panda():
-    return load_panda()
 
 
 def twmm_problem(robot, th=(0.05, 0.6, -0.9, 0.4), dth=(0.3, -0.5, 0.8, 0.2), seed=0):

@@ -4,7 +4,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbc_twmm import load_robot
 from wbc_twmm.tasks import (
     CoMTask,
     Configuration,
@@ -13,21 +12,10 @@ from wbc_twmm.tasks import (
     PostureTask,
     ResonanceRatioTask,
     TaskTargetError,
-    load_panda,
 )
 
 ARM = ("arm1", "arm2", "arm3")
 PANDA_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, 0.0])
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot()
-
-
-@pytest.fixture(scope="module")
-def panda():
-    return load_panda()
 
 
 def paper_cog(params, th):
