@@ -169,7 +169,13 @@ class PseudoDifferentiator(_Stateful):
 
     def update(self, position: float | np.ndarray) -> np.ndarray:
         """Take the angle sample θ[k] [rad] and return the velocity estimate v[k] [rad/s] (a copy)."""
-        position = _floats(position, len(self._velocity))
+        return np.array(self.update_floats(_floats(position, len(self._velocity))))
+
+    def update_floats(self, position: list[float]) -> list[float]:
+        """:meth:`update` on a list of :attr:`size` Python floats [rad], returning floats [rad/s].
+
+        The list is kept as the previous sample: do not modify it afterwards.
+        """
         if not self._primed:
             self._previous = position
             self._primed = True
@@ -178,7 +184,7 @@ class PseudoDifferentiator(_Stateful):
             for a, b, v, x, p in zip(self._alpha, self._beta, self._velocity, position, self._previous, strict=True)
         ]
         self._previous = position
-        return np.array(velocity)
+        return velocity
 
 
 class DisturbanceObserver(_Stateful):
@@ -215,6 +221,8 @@ class DisturbanceObserver(_Stateful):
         self._gain = (1.0 - decay).tolist()
         self._kt = self.torque_constant.tolist()
         self._inertia_rate = (self.inertia / self.period).tolist()
+        # Per joint (e^(−g·Ts), 1 − e^(−g·Ts), Ktn, Mn/Ts): the constants of one tick, zipped once.
+        self._constants = tuple(zip(self._decay, self._gain, self._kt, self._inertia_rate, strict=True))
         self._estimate = [0.0] * n
         self._velocity = [0.0] * n
 
@@ -228,25 +236,33 @@ class DisturbanceObserver(_Stateful):
         self._velocity = _floats(velocity, self.size)
         self._estimate = _floats(estimate, self.size)
 
-    def _filter(self, current: list[float], velocity: list[float]) -> list[float]:
-        # d = Ktn·I − Mn·Δθ̇/Ts, then self._velocity moves to θ̇[k]; the caller subtracts known torques from d.
-        d = [
-            kt * i - mr * (v - vp)
-            for kt, i, mr, v, vp in zip(self._kt, current, self._inertia_rate, velocity, self._velocity, strict=True)
-        ]
-        self._velocity = velocity
-        return d
+    def _step(self, current: list[float], velocity: list[float], known: list[float] | None) -> list[float]:
+        """Advance the filter by one tick; ``known``: torques to remove, as interval means (``None``: none).
 
-    def _advance(self, disturbance: list[float]) -> np.ndarray:
-        self._estimate = estimate = [
-            a * e + g * d for a, e, g, d in zip(self._decay, self._estimate, self._gain, disturbance, strict=True)
-        ]
-        return np.array(estimate)
+        d = Ktn·I − Mn·Δθ̇/Ts − known, τ̂ ← e^(−g·Ts)·τ̂ + (1 − e^(−g·Ts))·d; self._velocity moves to θ̇[k].
+        """
+        constants, previous = self._constants, self._velocity
+        if known is None:
+            rows = zip(constants, self._estimate, current, velocity, previous, strict=True)
+            estimate = [a * e + g * (kt * i - mr * (v - vp)) for (a, g, kt, mr), e, i, v, vp in rows]
+        else:
+            rows = zip(constants, self._estimate, current, velocity, previous, known, strict=True)
+            estimate = [a * e + g * ((kt * i - mr * (v - vp)) - k) for (a, g, kt, mr), e, i, v, vp, k in rows]
+        self._velocity = velocity
+        self._estimate = estimate
+        return estimate
 
     def update(self, current: float | np.ndarray, velocity: float | np.ndarray) -> np.ndarray:
         """One control tick: τ̂dis[k] [N·m] from I[k] [A] (acting over the last interval) and θ̇[k] [rad/s]."""
         n = len(self._estimate)
-        return self._advance(self._filter(_floats(current, n), _floats(velocity, n)))
+        return np.array(self.update_floats(_floats(current, n), _floats(velocity, n)))
+
+    def update_floats(self, current: list[float], velocity: list[float]) -> list[float]:
+        """:meth:`update` on lists of :attr:`size` Python floats, returning floats.
+
+        The lists are kept as the observer's state: do not modify them afterwards.
+        """
+        return self._step(current, velocity, None)
 
     @classmethod
     def for_arm(
@@ -308,19 +324,36 @@ class ReactionTorqueObserver(DisturbanceObserver):
             friction: other known friction F[k] (e.g. Coulomb) [N·m]; ``None`` means 0.
         """
         n = len(self._estimate)
-        velocity = _floats(velocity, n)
-        known = [d * v for d, v in zip(self._viscous, velocity, strict=True)]
-        if interactive_torque is not None:
-            known = [k + t for k, t in zip(known, _floats(interactive_torque, n), strict=True)]
+        return np.array(
+            self.update_floats(
+                _floats(current, n),
+                _floats(velocity, n),
+                None if interactive_torque is None else _floats(interactive_torque, n),
+                None if friction is None else _floats(friction, n),
+            )
+        )
+
+    def update_floats(  # type: ignore[override]
+        self,
+        current: list[float],
+        velocity: list[float],
+        interactive_torque: list[float] | None = None,
+        friction: list[float] | None = None,
+    ) -> list[float]:
+        """:meth:`update` on lists of :attr:`size` Python floats, returning floats.
+
+        The lists are kept as the observer's state: do not modify them afterwards.
+        """
+        if interactive_torque is None:
+            known = [d * v for d, v in zip(self._viscous, velocity, strict=True)]
+        else:
+            known = [d * v + t for d, v, t in zip(self._viscous, velocity, interactive_torque, strict=True)]
         if friction is not None:
-            known = [k + f for k, f in zip(known, _floats(friction, n), strict=True)]
-        if not self._known_primed:
-            self._known_previous = known
-            self._known_primed = True
-        d = self._filter(_floats(current, n), velocity)
-        d = [x - 0.5 * (k + kp) for x, k, kp in zip(d, known, self._known_previous, strict=True)]
+            known = [k + f for k, f in zip(known, friction, strict=True)]
+        previous = known if not self._known_primed else self._known_previous
         self._known_previous = known
-        return self._advance(d)
+        self._known_primed = True
+        return self._step(current, velocity, [0.5 * (k + kp) for k, kp in zip(known, previous, strict=True)])
 
     @classmethod
     def for_arm(
