@@ -143,6 +143,7 @@ class WheelStabiliser:
         self.gains = gains
         self.radius = wheel_radius
         self.interaction = np.asarray(interaction, dtype=float)
+        self._interaction = self.interaction.tolist()  # the per-tick dot product runs on floats
         self.lean_angle = lean_angle
         self.angle_command = 0.0
         self.rate_command = 0.0
@@ -188,7 +189,7 @@ class WheelStabiliser:
         wheel_angle: float,
         wheel_rate: float,
         drive: tuple[float, float, float, float],
-        arm_acceleration: np.ndarray,
+        arm_acceleration: np.ndarray | list[float],
     ) -> float:
         """One control tick: the wheel acceleration reference θ̈w_ref [rad/s²].
 
@@ -207,7 +208,7 @@ class WheelStabiliser:
             + g.kvd * (body_rate - self.lean_angle * jerk)
             + acceleration / self.radius
             + self.drive_feedback(wheel_angle, wheel_rate, drive)
-            + float(self.interaction @ arm_acceleration)
+            + sum([c * a for c, a in zip(self._interaction, arm_acceleration, strict=True)])
         )
         self.rate_command += g.period * balance  # eq 43
         self.angle_command += g.period * self.rate_command

@@ -52,6 +52,10 @@ QP_MAX_ITER = 100
 """Iteration limit per QP and tick. With bounds active, a 1e-10 tolerance made single solves run for seconds."""
 
 
+_STANDING = (0.0, 0.0, 0.0, 0.0)
+"""The drive command (x, ẋ, ẍ, x⃛) without a drive profile."""
+
+
 class SensorFault(ValueError):
     """A measurement the controller cannot use (a non-finite value); the message names the channel."""
 
@@ -142,7 +146,6 @@ class WholeBodyController:
         self._config = Configuration(model)
         self._cog_task = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
         self._cog_task.set_target(self.cog_command)
-        self._cog_target, self._cog_rate_target = self.cog_command.copy(), np.zeros(2)
         self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
         self._rrc_task.set_target(self.arm_posture)
         self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
@@ -160,8 +163,13 @@ class WholeBodyController:
         )
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
-        self._qi, self._vi = robot.q_body_arm, robot.v_body_arm
+        self._q_cols, self._v_cols = _as_slice(robot.q_body_arm), _as_slice(robot.v_body_arm)
+        self._q_arm, self._v_arm = _as_slice(robot.q_body_arm[1:]), _as_slice(robot.v_arm)
         self._nle_data = model.createData()
+        # Per-tick constants as Python floats: the tick's arithmetic on 1-4 numbers runs faster on floats.
+        self._arm_floats = tuple((a.rotor_inertia, a.torque_constant, a.current_limit) for a in p.arm)
+        self._stiffness_floats = self._stiffness.tolist()
+        self._cog_x, self._cog_z = self.cog_command.tolist()
         self._started = False
         self.last: ControllerState | None = None
 
@@ -172,49 +180,66 @@ class WholeBodyController:
         Raises:
             SensorFault: a non-finite sensor value (the robot should be stopped; see ``docs/controller.md``).
         """
-        _check_measurement(m)
+        angles, currents = _sensor_floats(m)
         theta0, rate0 = m.body_angle, m.body_rate
-        motor_rate = self._arm_rate.update(m.motor_angles)
-        wheel_motor_rate = float(self._wheel_rate.update(m.wheel_angle)[0])
+        motor_rate = self._arm_rate.update_floats(angles)
+        wheel_motor_rate = self._wheel_rate.update_floats([m.wheel_angle])[0]
         wheel_rate = wheel_motor_rate + rate0
         wheel_angle = m.wheel_angle + theta0
-        drive = (0.0, 0.0, 0.0, 0.0) if self.drive is None else self.drive.sample(m.t)
-        self._cog_target[0] = self.cog_command[0] + self._lean * drive[2]
-        self._cog_rate_target[0] = self._lean * drive[3]
-        self._cog_task.set_target(self._cog_target, self._cog_rate_target)
-        q, v = self._q, self._v
-        q[self._qi[0]], v[self._vi[0]] = theta0, rate0
-        q[self._qi[1:]], v[self._vi[1:]] = m.motor_angles, motor_rate
-        tau_int = pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self.robot.v_arm]
-        # The links sag behind the motors by the spring's static load: estimate their angles from the nominal
-        # stiffness (the paper uses the motor angles as they are, which puts the COG off by ~1 mm here).
-        q[self._qi[1:]] -= tau_int / self._stiffness
-        self._config.update(q, v)
+        drive = _STANDING if self.drive is None else self.drive.sample(m.t)
+        cog_target = self._set_cog_target(drive)
+        tau_int = self._link_state(theta0, rate0, angles, motor_rate)
+        self._config.update(self._q, self._v)
         if not self._started:
             self._start(m, tau_int)
-        tau_dis = self._arm_dob.update(m.arm_currents, motor_rate)
-        tau_reac = self._rtob.update(m.arm_currents, motor_rate, tau_int)
+        tau_dis = self._arm_dob.update_floats(currents, motor_rate)
+        tau_reac = np.array(self._rtob.update_floats(currents, motor_rate, tau_int))
         self._rrc_task.set_reaction_torque(tau_reac)
         if self._limits is not None:
             self._set_current_bounds(tau_dis)
         solution = self._stack.solve(self._config)
         qdd = solution.qdd_joints
-        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, qdd[1:])
-        wheel_dis = float(self._wheel_dob.update(m.wheel_current, wheel_motor_rate)[0])
-        arm_current = np.clip((self._arm_inertia * qdd[1:] + tau_dis) / self._arm_kt, -self._arm_limit, self._arm_limit)
+        arm_acc = qdd.tolist()[1:]
+        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, arm_acc)
+        wheel_dis = self._wheel_dob.update_floats([m.wheel_current], [wheel_motor_rate])[0]
+        arm_current = [
+            min(max((inertia * acc + dis) / kt, -limit), limit)
+            for (inertia, kt, limit), acc, dis in zip(self._arm_floats, arm_acc, tau_dis, strict=True)
+        ]
         wheel_current = (self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt
         wheel_current = min(max(wheel_current, -self._wheel_limit), self._wheel_limit)
         self.last = ControllerState(
-            cog_measured=self._cog_task.position.copy(),
-            cog_command=self._cog_target.copy(),
+            cog_measured=self._cog_task.position,  # a new array every tick (as are the others): a snapshot
+            cog_command=cog_target,
             tau_reac=tau_reac,
-            qdd_ref=qdd.copy(),
+            qdd_ref=qdd,
             wheel_acc_ref=wheel_acc,
             x_cmd=drive[0],
             x_wheel=self._radius * wheel_angle,
             stack_status=solution.status.value,
         )
-        return Command(arm_current, wheel_current)
+        return Command(np.array(arm_current), wheel_current)
+
+    def _set_cog_target(self, drive: tuple[float, float, float, float]) -> np.ndarray:
+        """The COG command of this tick, led by the drive's acceleration (x_cmd, ẋ_cmd of eq 33) [m, m/s]."""
+        lean = self._lean
+        target = np.array((self._cog_x + lean * drive[2], self._cog_z))
+        self._cog_task.set_target(target, np.array((lean * drive[3], 0.0)))
+        return target
+
+    def _link_state(self, theta0: float, rate0: float, angles: list[float], motor_rate: list[float]) -> list[float]:
+        """Fill q, v of the stack's state from the sensors; returns τint [N·m] at the measured (motor) angles.
+
+        τint is the rigid nominal model's gravity + Coriolis/centrifugal torque (the RTOB's known torque, eq 24).
+        The links sag behind the motors by the spring's static load: their angles are estimated as θm − τint/K
+        with the nominal stiffness (the paper uses the motor angles as they are, which puts the COG off by ~1 mm).
+        """
+        q, v = self._q, self._v
+        q[self._q_cols] = (theta0, *angles)
+        v[self._v_cols] = (rate0, *motor_rate)
+        tau_int = pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self._v_arm].tolist()
+        q[self._q_arm] = [a - t / k for a, t, k in zip(angles, tau_int, self._stiffness_floats, strict=True)]
+        return tau_int
 
     def _start(self, m: Measurement, tau_int: np.ndarray) -> None:
         """First tick: start the observers as if the robot had been at rest with the measured currents."""
@@ -255,15 +280,24 @@ class WholeBodyController:
         return (self._arm_rate, self._wheel_rate, self._arm_dob, self._rtob, self._wheel_dob)
 
 
-def _check_measurement(m: Measurement) -> None:
+def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    """Consecutive indices as a slice (cheaper to index with than the index array), other indices as they are."""
+    first, last = int(indices[0]), int(indices[-1])
+    return slice(first, last + 1) if np.array_equal(indices, np.arange(first, last + 1)) else indices
+
+
+def _sensor_floats(m: Measurement) -> tuple[list[float], list[float]]:
+    """(motor angles [rad], arm currents [A]) as Python floats, after checking that every sensor value is finite.
+
+    Raises:
+        SensorFault: naming the first channel that is not finite (or not 3 numbers).
+    """
     motors, currents = m.motor_angles, m.arm_currents
-    scalars = m.t + m.wheel_angle + m.body_angle + m.body_rate + m.wheel_current
-    if (
-        getattr(motors, "shape", None) == (3,)
-        and getattr(currents, "shape", None) == (3,)
-        and math.isfinite(scalars + float(motors @ motors) + float(currents @ currents))
-    ):
-        return  # the common case, in one test; the loops below name the faulty channel
+    if type(motors) is np.ndarray and type(currents) is np.ndarray and motors.shape == currents.shape == (3,):
+        angles, amps = motors.tolist(), currents.tolist()
+        # One test for the common case (inf − inf and NaN give NaN); the loops below name the faulty channel.
+        if math.isfinite(m.t + m.wheel_angle + m.body_angle + m.body_rate + m.wheel_current + sum(angles) + sum(amps)):
+            return angles, amps
     for name in ("t", "wheel_angle", "body_angle", "body_rate", "wheel_current"):
         if not math.isfinite(getattr(m, name)):
             raise SensorFault(f"sensor value {name} is not finite: {getattr(m, name)!r}")
@@ -271,3 +305,4 @@ def _check_measurement(m: Measurement) -> None:
         values = np.asarray(getattr(m, name), dtype=float)
         if values.shape != (3,) or not np.all(np.isfinite(values)):
             raise SensorFault(f"sensor values {name} must be 3 finite numbers, got {values!r}")
+    return np.asarray(motors, dtype=float).tolist(), np.asarray(currents, dtype=float).tolist()
