@@ -71,6 +71,9 @@ class CoMTask(Task):
         self.position = np.zeros(self.dim)
         self.velocity = np.zeros(self.dim)
         self._target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._zero = np.zeros(self.dim)
+        self._zero.flags.writeable = False  # shared by the targets that omit ẋ_cmd or ẍ_cmd
+        self._feedforward = False  # whether the target has an ẍ_cmd to add (zero: the sum is the same without it)
         self._bound: Configuration | None = None
         self._views: tuple[np.ndarray, ...] = ()
 
@@ -83,12 +86,13 @@ class CoMTask(Task):
         self, position: np.ndarray, velocity: np.ndarray | None = None, acceleration: np.ndarray | None = None
     ) -> None:
         """Set x_cmd [m], ẋ_cmd [m/s] (zero if omitted) and the feed-forward ẍ_cmd [m/s²] (zero if omitted)."""
-        zero = np.zeros(self.dim)
+        zero = self._zero
         self._target = (
             finite_vector(f"{self.name}.target position", position, self.dim),
             zero if velocity is None else finite_vector(f"{self.name}.target velocity", velocity, self.dim),
             zero if acceleration is None else finite_vector(f"{self.name}.target acceleration", acceleration, self.dim),
         )
+        self._feedforward = acceleration is not None
 
     @property
     def target(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -98,31 +102,32 @@ class CoMTask(Task):
     def measure(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """(x [m], ẋ [m/s]) of the task at the configuration's state, on the task's axes."""
         pos, jac, _ = self._kinematics(configuration)
-        return pos[self._rows], (jac @ configuration.v)[self._rows]
+        return pos, jac @ configuration.v
 
     def _bind(self, configuration: Configuration) -> None:
         """Keep views of the ``configuration.data`` entries read every tick (they alias Pinocchio's Data)."""
         data = configuration.data
         root, origin = self.root_id, self.origin_id
         placement = data.oMi[root]
+        rows = self._rows
         self._views = (
             data.com[root],
             data.acom[root],
-            placement.rotation,
-            placement.translation,
-            None if origin is None else data.oMi[origin].translation,
+            placement.rotation[rows],
+            placement.translation[rows],
+            None if origin is None else data.oMi[origin].translation[rows],
         )
         self._bound = configuration
 
     def _kinematics(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x [m], J [m/rad], J̇·v [m/s²]) on all three axes, relative to the chosen origin (fresh arrays)."""
+        """(x [m], J [m/rad], J̇·v [m/s²]) on the task's axes, relative to the chosen origin (new arrays)."""
         if configuration is not self._bound:
             self._bind(configuration)
         com, acom, rot, trans, origin_trans = self._views
-        root, origin = self.root_id, self.origin_id
-        jac = configuration.com_jacobian(root)
+        root, origin, rows = self.root_id, self.origin_id, self._rows
+        jac = configuration.com_jacobian(root)[rows]
         if root == 0:
-            pos, acc = com.copy(), acom.copy()
+            pos, acc = com[rows].copy(), acom[rows].copy()  # views of the Data: copied
         else:
             # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i, about its origin.
             pos = rot.dot(com)
@@ -131,9 +136,10 @@ class CoMTask(Task):
             acc = rot.dot(acom)
         if origin is not None:
             if origin != root:
-                pos -= origin_trans
-            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
-            acc -= pin.getClassicalAcceleration(self.model, configuration.data, origin, pin.LOCAL_WORLD_ALIGNED).linear
+                pos = pos - origin_trans
+            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[rows]
+            frame = pin.LOCAL_WORLD_ALIGNED
+            acc = acc - pin.getClassicalAcceleration(self.model, configuration.data, origin, frame).linear[rows]
         return pos, jac, acc
 
     def update(self, configuration: Configuration) -> None:
@@ -142,11 +148,11 @@ class CoMTask(Task):
         if target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         pos, jac, acc = self._kinematics(configuration)
-        rows = self._rows
-        self.jacobian = jac = jac[rows]
-        self.position = pos = pos[rows]
+        self.jacobian, self.position, self.drift = jac, pos, acc
         self.velocity = vel = jac.dot(configuration.v)
-        self.drift = acc[rows]
         self.error = error = target[0] - pos
         self.error_rate = error_rate = target[1] - vel
-        self.acceleration = target[2] + self.kp * error + self.kd * error_rate
+        acceleration = self.kp * error
+        if self._feedforward:
+            acceleration = target[2] + acceleration
+        self.acceleration = acceleration + self.kd * error_rate
