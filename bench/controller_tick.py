@@ -11,12 +11,23 @@ For each method ("paper", "nullspace", "qp"):
    observers, Configuration, tasks, stack, wheel stabiliser, ``pin.nonLinearEffects``); the rest of the tick is
    the controller's own glue code.
 
-Run: ``python bench/controller_tick.py [--duration 12] [--repeat 3]``.
+Equivalence check across versions (e.g. before and after an optimisation of the controller):
+
+- ``--save FILE``: closed-loop runs (the three methods with the drive profile, and "paper" without RRC and drive)
+  with the current code; stores each tick's measurement, command, :class:`ControllerState` and controller state
+  vector in an ``.npz`` file;
+- ``--check FILE``: feeds the stored measurements into fresh controllers of the current code and prints, per
+  case, the largest difference of the commands [A], of the ControllerState fields and of the state vectors, and
+  the number of ticks whose stack status differs. Closed loops are never compared with each other (the quantised
+  sensors amplify rounding differences); only the same measurements are fed to both versions.
+
+Run: ``python bench/controller_tick.py [--duration 12] [--repeat 3] [--save FILE | --check FILE]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 import types
@@ -27,7 +38,7 @@ import numpy as np
 import wbc_twmm.controller as controller_module
 from wbc_twmm import load_robot
 from wbc_twmm.balance import DriveProfile
-from wbc_twmm.controller import METHODS, WholeBodyController
+from wbc_twmm.controller import METHODS, ControllerState, WholeBodyController
 from wbc_twmm.plant import Command, Measurement, Plant
 from wbc_twmm.simulation import simulate
 from wbc_twmm.terrain import rough_floor
@@ -99,12 +110,12 @@ def breakdown(method: str, measurements: list[Measurement]) -> dict[str, float]:
     per_tick: dict[str, list[int]] = {name: [] for name in _PARTS}
     sinks: dict[str, list[int]] = defaultdict(list)
     wrapped = {
-        "pseudo-differentiators": [(c._arm_rate, "update"), (c._wheel_rate, "update")],
+        "pseudo-differentiators": [(c._arm_rate, "update_floats"), (c._wheel_rate, "update_floats")],
         "drive profile sample": [(c.drive, "sample")],
         "CoMTask.set_target": [(c._cog_task, "set_target")],
         "Configuration.update": [(c._config, "update")],
-        "DOBs (arm + wheel)": [(c._arm_dob, "update"), (c._wheel_dob, "update")],
-        "RTOB": [(c._rtob, "update")],
+        "DOBs (arm + wheel)": [(c._arm_dob, "update_floats"), (c._wheel_dob, "update_floats")],
+        "RTOB": [(c._rtob, "update_floats")],
         "RRC set_reaction_torque": [(c._rrc_task, "set_reaction_torque")],
         "current bounds (qp)": [(c, "_set_current_bounds")],
         "TaskStack.solve": [(c._stack, "solve")],
@@ -113,11 +124,11 @@ def breakdown(method: str, measurements: list[Measurement]) -> dict[str, float]:
     for name, targets in wrapped.items():
         for obj, attr in targets:
             object.__setattr__(obj, attr, _timer(getattr(obj, attr), sinks[name]))
-    real_pin, real_check = controller_module.pin, controller_module._check_measurement
+    real_pin, real_check = controller_module.pin, controller_module._sensor_floats
     pin_proxy = types.SimpleNamespace(**{k: getattr(real_pin, k) for k in dir(real_pin) if not k.startswith("__")})
     pin_proxy.nonLinearEffects = _timer(real_pin.nonLinearEffects, sinks["pin.nonLinearEffects"])
     controller_module.pin = pin_proxy
-    controller_module._check_measurement = _timer(real_check, sinks["check measurement"])
+    controller_module._sensor_floats = _timer(real_check, sinks["check measurement"])
     overhead_sink: list[int] = []
     empty = _timer(lambda: None, overhead_sink)
     totals = []
@@ -138,7 +149,7 @@ def breakdown(method: str, measurements: list[Measurement]) -> dict[str, float]:
                 parts += spent + 2 * overhead * len(calls)  # the wrappers' cost is not the controller's
             per_tick["controller glue"].append(totals[-1] - parts)
     finally:
-        controller_module.pin, controller_module._check_measurement = real_pin, real_check
+        controller_module.pin, controller_module._sensor_floats = real_pin, real_check
     return {name: statistics.median(values) / 1e3 for name, values in per_tick.items()}
 
 
@@ -159,11 +170,95 @@ _PARTS = (
 )
 
 
+_CASES = {
+    "paper": {"method": "paper"},
+    "nullspace": {"method": "nullspace"},
+    "qp": {"method": "qp"},
+    "paper-no-rrc-no-drive": {"method": "paper", "rrc": False, "drive": None},
+}
+"""The equivalence cases: controller keyword arguments (drive: the default DriveProfile unless given)."""
+_STATE_FIELDS = tuple(f.name for f in dataclasses.fields(ControllerState) if f.name != "stack_status")
+
+
+def _controller(case: str, cls: type[WholeBodyController] = WholeBodyController) -> WholeBodyController:
+    kwargs = {"drive": DriveProfile(), **_CASES[case]}
+    return cls(load_robot(), **kwargs)
+
+
+def _measurement_row(m: Measurement) -> list[float]:
+    return [m.t, *m.motor_angles, m.wheel_angle, m.body_angle, m.body_rate, *m.arm_currents, m.wheel_current]
+
+
+def _measurement(row: np.ndarray) -> Measurement:
+    return Measurement(row[0], row[1:4].copy(), row[4], row[5], row[6], row[7:10].copy(), row[10])
+
+
+def _tick_record(c: WholeBodyController, command: Command) -> tuple[list[float], list[float], str, np.ndarray]:
+    """(command, ControllerState fields flattened, stack status, state vector) after one tick."""
+    state = c.last
+    fields = np.concatenate([np.atleast_1d(np.asarray(getattr(state, f), dtype=float)) for f in _STATE_FIELDS])
+    return [*command.arm_currents, command.wheel_current], fields.tolist(), state.stack_status, c.state_vector()
+
+
+def save_reference(path: str, duration: float) -> None:
+    """Closed-loop runs of every case with the current code, stored tick by tick (see the module docstring)."""
+    arrays = {}
+    for case in _CASES:
+        plant = Plant(load_robot(), terrain=rough_floor())
+        c = _controller(case, _RecordingController)
+        log = simulate(plant, c, duration)
+        records = [None] * len(c.measurements)
+        replayed = _controller(case)  # the closed loop's state after each tick, from a replay of its measurements
+        for k, m in enumerate(c.measurements):
+            records[k] = _tick_record(replayed, replayed.update(m))
+        commands, fields, status, states = zip(*records, strict=True)
+        arrays[f"{case}/measurements"] = np.array([_measurement_row(m) for m in c.measurements])
+        arrays[f"{case}/commands"] = np.array(commands)
+        arrays[f"{case}/fields"] = np.array(fields)
+        arrays[f"{case}/status"] = np.array(status)
+        arrays[f"{case}/states"] = np.array(states)
+        closed = np.array([[*x.arm_currents, x.wheel_current] for x in c.commands])
+        gap = _worst(closed, commands)
+        print(f"{case}: {log.status}, {len(c.measurements)} ticks, replay vs closed loop {gap:.1e} A")
+    np.savez_compressed(path, **arrays)
+    print(f"saved {path}")
+
+
+def _worst(a, b) -> float:
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) if len(a) else 0.0
+
+
+def check_reference(path: str) -> None:
+    """Feed the stored measurements into the current controller and print the differences from the stored run."""
+    ref = np.load(path)
+    print(f"current code vs {path}: largest differences over every tick")
+    print(f"{'case':<24}{'commands [A]':>14}{'state fields':>14}{'state vector':>14}{'status':>8}  (ticks)")
+    for case in _CASES:
+        c = _controller(case)
+        rows = ref[f"{case}/measurements"]
+        records = [_tick_record(c, c.update(_measurement(row))) for row in rows]
+        commands, fields, status, states = zip(*records, strict=True)
+        fields_diff = _worst(fields, ref[f"{case}/fields"])
+        states_diff = _worst(states, ref[f"{case}/states"])
+        status_diff = int(np.sum(np.array(status) != ref[f"{case}/status"]))
+        diffs = f"{_worst(commands, ref[f'{case}/commands']):>14.2e}{fields_diff:>14.2e}{states_diff:>14.2e}"
+        print(f"{case:<24}{diffs}{status_diff:>8}  ({len(rows)})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--duration", type=float, default=12.0, help="closed-loop run length [s]")
     parser.add_argument("--repeat", type=int, default=3, help="replays per method (the best median is kept)")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--save", metavar="FILE", help="store closed-loop runs of the current code for --check")
+    group.add_argument("--check", metavar="FILE", help="compare the current code with a --save file")
     args = parser.parse_args()
+    if args.save:
+        save_reference(args.save, args.duration)
+        return
+    if args.check:
+        check_reference(args.check)
+        return
     rows = []
     parts = {}
     for method in METHODS:
