@@ -102,32 +102,31 @@ class CoMTask(Task):
     def measure(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """(x [m], ẋ [m/s]) of the task at the configuration's state, on the task's axes."""
         pos, jac, _ = self._kinematics(configuration)
-        return pos, jac @ configuration.v
+        return pos[self._rows], (jac @ configuration.v)[self._rows]
 
     def _bind(self, configuration: Configuration) -> None:
         """Keep views of the ``configuration.data`` entries read every tick (they alias Pinocchio's Data)."""
         data = configuration.data
         root, origin = self.root_id, self.origin_id
         placement = data.oMi[root]
-        rows = self._rows
         self._views = (
             data.com[root],
             data.acom[root],
-            placement.rotation[rows],
-            placement.translation[rows],
-            None if origin is None else data.oMi[origin].translation[rows],
+            placement.rotation,
+            placement.translation,
+            None if origin is None else data.oMi[origin].translation,
         )
         self._bound = configuration
 
     def _kinematics(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x [m], J [m/rad], J̇·v [m/s²]) on the task's axes, relative to the chosen origin (new arrays)."""
+        """(x [m], J [m/rad], J̇·v [m/s²]) on all three axes, relative to the chosen origin (fresh arrays)."""
         if configuration is not self._bound:
             self._bind(configuration)
         com, acom, rot, trans, origin_trans = self._views
-        root, origin, rows = self.root_id, self.origin_id, self._rows
-        jac = configuration.com_jacobian(root)[rows]
+        root, origin = self.root_id, self.origin_id
+        jac = configuration.com_jacobian(root)
         if root == 0:
-            pos, acc = com[rows].copy(), acom[rows].copy()  # views of the Data: copied
+            pos, acc = com.copy(), acom.copy()
         else:
             # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i, about its origin.
             pos = rot.dot(com)
@@ -136,10 +135,9 @@ class CoMTask(Task):
             acc = rot.dot(acom)
         if origin is not None:
             if origin != root:
-                pos = pos - origin_trans
-            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[rows]
-            frame = pin.LOCAL_WORLD_ALIGNED
-            acc = acc - pin.getClassicalAcceleration(self.model, configuration.data, origin, frame).linear[rows]
+                pos -= origin_trans
+            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
+            acc -= pin.getClassicalAcceleration(self.model, configuration.data, origin, pin.LOCAL_WORLD_ALIGNED).linear
         return pos, jac, acc
 
     def update(self, configuration: Configuration) -> None:
@@ -147,8 +145,11 @@ class CoMTask(Task):
         target = self._target
         if target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
-        pos, jac, acc = self._kinematics(configuration)
-        self.jacobian, self.position, self.drift = jac, pos, acc
+        pos, jac, acc = self._kinematics(configuration)  # whole rows are faster than strided row slices
+        rows = self._rows
+        self.jacobian = jac = jac[rows]
+        self.position = pos = pos[rows]
+        self.drift = acc[rows]
         self.velocity = vel = jac.dot(configuration.v)
         self.error = error = target[0] - pos
         self.error_rate = error_rate = target[1] - vel
