@@ -149,7 +149,7 @@ class WholeBodyController:
         self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
         self._rrc_task.set_target(self.arm_posture)
         self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
-        self._reach = self._arm_kt * self._arm_limit / self._arm_inertia  # largest |q̈| the current allows
+        self._reach_floats = (self._arm_kt * self._arm_limit / self._arm_inertia).tolist()  # largest |q̈| per joint
         self._bounds = (np.full(4, -np.inf), np.full(4, np.inf))
         self._stack = TaskStack(
             model,
@@ -170,6 +170,8 @@ class WholeBodyController:
         self._arm_floats = tuple((a.rotor_inertia, a.torque_constant, a.current_limit) for a in p.arm)
         self._stiffness_floats = self._stiffness.tolist()
         self._cog_x, self._cog_z = self.cog_command.tolist()
+        self._cog_target = self.cog_command
+        self._cog_drive_terms: tuple[float, float] | None = None  # (ẍ_cmd, x⃛_cmd) of the COG task's target
         self._started = False
         self.last: ControllerState | None = None
 
@@ -221,11 +223,18 @@ class WholeBodyController:
         return Command(np.array(arm_current), wheel_current)
 
     def _set_cog_target(self, drive: tuple[float, float, float, float]) -> np.ndarray:
-        """The COG command of this tick, led by the drive's acceleration (x_cmd, ẋ_cmd of eq 33) [m, m/s]."""
-        lean = self._lean
-        target = np.array((self._cog_x + lean * drive[2], self._cog_z))
-        self._cog_task.set_target(target, np.array((lean * drive[3], 0.0)))
-        return target
+        """The COG command of this tick, led by the drive's acceleration (x_cmd, ẋ_cmd of eq 33) [m, m/s].
+
+        The task's target is replaced only when the drive's acceleration or jerk changed (standing, or cruising).
+        The returned array is never modified afterwards (a snapshot for :class:`ControllerState`).
+        """
+        terms = (drive[2], drive[3])
+        if terms != self._cog_drive_terms:
+            lean = self._lean
+            self._cog_target = np.array((self._cog_x + lean * terms[0], self._cog_z))
+            self._cog_task.set_target(self._cog_target, np.array((lean * terms[1], 0.0)))
+            self._cog_drive_terms = terms
+        return self._cog_target
 
     def _link_state(self, theta0: float, rate0: float, angles: list[float], motor_rate: list[float]) -> list[float]:
         """Fill q, v of the stack's state from the sensors; returns τint [N·m] at the measured (motor) angles.
@@ -254,12 +263,12 @@ class WholeBodyController:
         self._wheel.reset(m.wheel_angle + m.body_angle, 0.0)
         self._started = True
 
-    def _set_current_bounds(self, tau_dis: np.ndarray) -> None:
+    def _set_current_bounds(self, tau_dis: list[float]) -> None:
         """Acceleration bounds that keep the arm currents within their limits: |Mn·q̈ + τ̂dis| ≤ Ktn·I_max."""
         lo, hi = self._bounds
-        shift = tau_dis / self._arm_inertia
-        np.subtract(-self._reach, shift, out=lo[1:])
-        np.subtract(self._reach, shift, out=hi[1:])
+        shift = [dis / inertia for dis, (inertia, _, _) in zip(tau_dis, self._arm_floats, strict=True)]
+        lo[1:] = [-reach - s for reach, s in zip(self._reach_floats, shift, strict=True)]
+        hi[1:] = [reach - s for reach, s in zip(self._reach_floats, shift, strict=True)]
         self._stack.set_acceleration_bounds(lo, hi)
 
     # -- state, for the closed-loop certificate ----------------------------------------------------------------
