@@ -144,6 +144,7 @@ class WheelStabiliser:
         self.radius = wheel_radius
         self.interaction = np.asarray(interaction, dtype=float)
         self._interaction = self.interaction.tolist()  # the per-tick dot product runs on floats
+        self._gains = (gains.kpd, gains.kvd, gains.kp, gains.kv, gains.period)  # read every tick (gains are frozen)
         self.lean_angle = lean_angle
         self.angle_command = 0.0
         self.rate_command = 0.0
@@ -201,15 +202,16 @@ class WheelStabiliser:
             drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
             arm_acceleration: the arm's acceleration references (θ̈1..θ̈3) [rad/s²] of this tick.
         """
-        g = self.gains
+        kpd, kvd, kp, kv, period = self._gains
         _, _, acceleration, jerk = drive
+        lean = self.lean_angle
         balance = (
-            g.kpd * (body_angle - self.lean_angle * acceleration)
-            + g.kvd * (body_rate - self.lean_angle * jerk)
+            kpd * (body_angle - lean * acceleration)
+            + kvd * (body_rate - lean * jerk)
             + acceleration / self.radius
             + self.drive_feedback(wheel_angle, wheel_rate, drive)
             + sum([c * a for c, a in zip(self._interaction, arm_acceleration, strict=True)])
         )
-        self.rate_command += g.period * balance  # eq 43
-        self.angle_command += g.period * self.rate_command
-        return balance + g.kp * (self.angle_command - wheel_angle) + g.kv * (self.rate_command - wheel_rate)
+        self.rate_command = rate_command = self.rate_command + period * balance  # eq 43
+        self.angle_command = angle_command = self.angle_command + period * rate_command
+        return balance + kp * (angle_command - wheel_angle) + kv * (rate_command - wheel_rate)

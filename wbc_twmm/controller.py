@@ -40,7 +40,7 @@ from .model import BODY_ARM_JOINTS, TwmmRobot
 from .observers import DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
 from .params import ARM_JOINTS
 from .plant import Command, Measurement
-from .stack import TaskStack
+from .stack import Status, TaskStack
 from .tasks import CoMTask, Configuration, JointLimits, ResonanceRatioTask
 
 METHODS = ("paper", "nullspace", "qp")
@@ -54,6 +54,10 @@ QP_MAX_ITER = 100
 
 _STANDING = (0.0, 0.0, 0.0, 0.0)
 """The drive command (x, ẋ, ẍ, x⃛) without a drive profile."""
+
+
+_STATUS_TEXT = {status: status.value for status in Status}
+"""The stack's status words (a dict lookup is cheaper than ``Status.value``)."""
 
 
 class SensorFault(ValueError):
@@ -165,7 +169,7 @@ class WholeBodyController:
         self._v = np.zeros(model.nv)
         self._q_cols, self._v_cols = _as_slice(robot.q_body_arm), _as_slice(robot.v_body_arm)
         self._q_arm, self._v_arm = _as_slice(robot.q_body_arm[1:]), _as_slice(robot.v_arm)
-        self._nle_data = model.createData()
+        self._model, self._nle_data = model, model.createData()
         # Per-tick constants as Python floats: the tick's arithmetic on 1-4 numbers runs faster on floats.
         self._arm_floats = tuple((a.rotor_inertia, a.torque_constant, a.current_limit) for a in p.arm)
         self._stiffness_floats = self._stiffness.tolist()
@@ -218,7 +222,7 @@ class WholeBodyController:
             wheel_acc_ref=wheel_acc,
             x_cmd=drive[0],
             x_wheel=self._radius * wheel_angle,
-            stack_status=solution.status.value,
+            stack_status=_STATUS_TEXT[solution.status],
         )
         return Command(np.array(arm_current), wheel_current)
 
@@ -246,7 +250,7 @@ class WholeBodyController:
         q, v = self._q, self._v
         q[self._q_cols] = (theta0, *angles)
         v[self._v_cols] = (rate0, *motor_rate)
-        tau_int = pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self._v_arm].tolist()
+        tau_int = pin.nonLinearEffects(self._model, self._nle_data, q, v)[self._v_arm].tolist()
         q[self._q_arm] = [a - t / k for a, t, k in zip(angles, tau_int, self._stiffness_floats, strict=True)]
         return tau_int
 
