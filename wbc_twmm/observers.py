@@ -3,6 +3,7 @@
 Three observers, each vectorised over joints (the arm: 3; the wheel motor: 1), run once per control period Ts
 with an ``update(...)`` method returning an array and an explicit ``reset(...)``. Their state is kept as Python
 floats: for a few joints that is several times faster than numpy's per-call overhead, with the same rounding.
+``update_floats(...)`` is the same tick on lists of Python floats, without conversions (the controller's hot path).
 
 - :class:`PseudoDifferentiator`: velocity from sampled angles, g·s/(s+g), discretised with Tustin's rule
   (bilinear, no pre-warping): v[k] = α·v[k−1] + β·(θ[k] − θ[k−1]), α = (2 − gTs)/(2 + gTs), β = 2g/(2 + gTs).
