@@ -153,7 +153,7 @@ class WholeBodyController:
         self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
         self._rrc_task.set_target(self.arm_posture)
         self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
-        self._reach_floats = (self._arm_kt * self._arm_limit / self._arm_inertia).tolist()  # largest |q̈| per joint
+        self._reach = self._arm_kt * self._arm_limit / self._arm_inertia  # largest |q̈| the current allows
         self._bounds = (np.full(4, -np.inf), np.full(4, np.inf))
         self._stack = TaskStack(
             model,
@@ -270,9 +270,9 @@ class WholeBodyController:
     def _set_current_bounds(self, tau_dis: list[float]) -> None:
         """Acceleration bounds that keep the arm currents within their limits: |Mn·q̈ + τ̂dis| ≤ Ktn·I_max."""
         lo, hi = self._bounds
-        shift = [dis / inertia for dis, (inertia, _, _) in zip(tau_dis, self._arm_floats, strict=True)]
-        lo[1:] = [-reach - s for reach, s in zip(self._reach_floats, shift, strict=True)]
-        hi[1:] = [reach - s for reach, s in zip(self._reach_floats, shift, strict=True)]
+        shift = tau_dis / self._arm_inertia
+        np.subtract(-self._reach, shift, out=lo[1:])
+        np.subtract(self._reach, shift, out=hi[1:])
         self._stack.set_acceleration_bounds(lo, hi)
 
     # -- state, for the closed-loop certificate ----------------------------------------------------------------
