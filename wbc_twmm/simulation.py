@@ -140,7 +140,7 @@ def simulate(
             if on_tick is not None:
                 on_tick(plant, controller)
             bar.update()
-            if not (np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.v))):
+            if not math.isfinite(float(plant.q @ plant.q) + float(plant.v @ plant.v)):  # NaN/inf anywhere
                 status, detail = "nonfinite", f"non-finite state at t = {plant.t:.4f} s"
                 break
             if abs(plant.q[body]) > fall_limit:
