@@ -181,12 +181,12 @@ def test_rrc_halves_horizontal_vibration(runs, plant):
     assert with_rrc["vibration_x"] <= 0.5 * without["vibration_x"]
 
 
-def test_qp_matches_its_analytic_twin_when_no_bound_binds():
-    # the QP solves the strict hierarchy of eq 29 ("nullspace"); eq 31 ("paper") adds the null space unprojected
-    nullspace = metrics(rough_floor(method="nullspace", duration=6.0))
-    qp = metrics(rough_floor(method="qp", duration=6.0))
-    for key in ("cog_x_rms", "cog_z_rms", "wheel_rms", "max_tilt", "vibration_x"):
-        assert qp[key] == pytest.approx(nullspace[key], rel=0.01)
+def test_qp_matches_the_paper_method_when_no_bound_binds(runs):
+    paper = metrics(runs("nominal", True))
+    qp = metrics(rough_floor(method="qp"))
+    assert qp["status"] == "completed"
+    for key in ("cog_x_rms", "cog_z_rms", "vibration_x", "vibration_z", "wheel_rms", "distance", "max_tilt"):
+        assert qp[key] == pytest.approx(paper[key], rel=0.05)
 
 
 def test_qp_respects_a_binding_current_limit_and_still_balances():

@@ -290,3 +290,33 @@ def test_bad_stack_inputs_raise_clear_errors(robot, panda):
         TaskStack(model, [cog], joints=BODY_ARM, method="qp", limits=JointLimits(qdd_max=[1.0, np.nan, 1.0, 1.0]))
     with pytest.raises(ValueError, match="dynamics.actuated"):
         TaskStack(model, [cog], joints=BODY_ARM, method="qp", dynamics=Dynamics(actuated=("motor",)))
+
+
+def test_qp_paper_is_eq_31_when_no_bound_binds_and_respects_active_bounds(robot):
+    model = robot.model
+    config = Configuration(model, robot.configuration(np.array([0.05, 0.5, -1.2, 0.1])))
+    cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=900.0, kd=60.0)
+    cog.set_target(cog_now(robot, config) + np.array([0.002, -0.001]))
+    rrc = ResonanceRatioTask(model, ARM, kpn=225.0, kvn=60.0, kr=10.4, zero_joints=("body",))
+    rrc.set_target(np.array([0.52, -1.21, 0.09]))
+    rrc.set_reaction_torque(np.array([0.05, -0.02, 0.01]))
+    paper = TaskStack(model, [cog, rrc], method="paper", joints=BODY_ARM, weights=W).solve(config).qdd_joints
+    free = TaskStack(model, [cog, rrc], method="qp-paper", joints=BODY_ARM, weights=W, limits=JointLimits())
+    np.testing.assert_allclose(free.solve(config).qdd_joints, paper, atol=1e-9)
+    # a bound that cuts the paper's solution on joint arm2: respected, and the other joints take over the primary
+    # task: its error is far below that of the paper's solution merely clipped at the bound
+    cap = 0.5 * abs(paper[2])
+    lo, hi = np.full(4, -np.inf), np.full(4, np.inf)
+    lo[2], hi[2] = -cap, cap
+    bounded = TaskStack(model, [cog, rrc], method="qp-paper", joints=BODY_ARM, weights=W, limits=JointLimits())
+    bounded.set_acceleration_bounds(lo, hi)
+    x = bounded.solve(config).qdd_joints
+    assert abs(x[2]) <= cap + 1e-7
+    J = cog.jacobian[:, robot.v_body_arm]
+    target = J @ paper
+    naive = np.linalg.norm(J @ np.clip(paper, lo, hi) - target)
+    assert naive > 0.1 and np.linalg.norm(J @ x - target) < 0.01 * naive
+
+
+def cog_now(robot, config):
+    return robot.cog(config.q[robot.q_body_arm])

@@ -11,9 +11,9 @@ One tick, every control period Ts (1 ms by default), from a :class:`~wbc_twmm.pl
    deflection τint/K (the paper uses the motor angles as they are): primary
    the COG (G_x, G_z) by eq 33 with the weighted pseudo-inverse of eq 30, null space eq 35-37
    (q̈null⁰ = 0, PD on the arm joints minus K_r·τ̂reac); the method is ``"paper"`` (eq 31), ``"nullspace"``
-   (eq 29's projection) or ``"qp"`` (the same hierarchy as QPs, with the motor current limits as
-   acceleration bounds). The passive joint's row of the solution is not realised: its acceleration is what the
-   wheel makes of it;
+   (eq 29's projection) or ``"qp"`` (eq 31 as a QP hierarchy, the stack's ``"qp-paper"``, with the motor
+   current limits as acceleration bounds: with no bound active it is eq 31's solution). The passive joint's
+   row of the solution is not realised: its acceleration is what the wheel makes of it;
 4. the wheel stabiliser (eq 38-47, :mod:`wbc_twmm.balance`) gives the wheel's acceleration reference;
 5. acceleration control: current = (Mn·q̈ref + τ̂dis)/Ktn per motor, saturated at the current limit.
 
@@ -158,7 +158,7 @@ class WholeBodyController:
         self._stack = TaskStack(
             model,
             [self._cog_task, self._rrc_task],
-            method=method,
+            method="qp-paper" if method == "qp" else method,  # the controller's QP is eq 31 under the bounds
             joints=BODY_ARM_JOINTS,
             weights=np.array(g.weights),
             limits=self._limits,

@@ -15,6 +15,8 @@ Methods:
   without projection. Like the paper, it leaves out J̇·v by default (``drift=None``).
 - ``"qp"``: the same strict hierarchy as a sequence of QPs (one per level, each keeping the residuals of the
   levels above as equalities), with joint acceleration, position and velocity bounds and torque bounds.
+- ``"qp-paper"``: eq 31 as a QP hierarchy: each level asks for what eq 31's solution gives it, under the same
+  bounds; with no bound active it returns eq 31's solution itself.
 - ``"qp-weighted"``: a single QP over all levels, each task weighted by its ``weight``, with the same bounds.
 
 The QPs are proxsuite dense QPs built at the first solve and warm-started on every later one.
@@ -38,8 +40,12 @@ from .tasks.limits import Dynamics, JointLimits
 from .tasks.linalg import weighted_pinv
 from .tasks.qp import WarmQP
 
-METHODS = ("nullspace", "paper", "qp", "qp-weighted")
+METHODS = ("nullspace", "paper", "qp", "qp-paper", "qp-weighted")
 """The solution methods a :class:`TaskStack` offers."""
+
+
+_PAPER_METHODS = ("paper", "qp-paper")
+"""Methods that follow eq 31 (no projection, no J̇·v by default)."""
 
 
 class Status(str, enum.Enum):
@@ -259,7 +265,7 @@ class TaskStack:
         self.threshold = positive("threshold", threshold)
         if self.threshold < self.damping:
             raise ValueError(f"threshold ({threshold}) must be at least damping ({damping})")
-        self.drift = (method != "paper") if drift is None else bool(drift)
+        self.drift = (method not in _PAPER_METHODS) if drift is None else bool(drift)
         self.regularization = positive("regularization", regularization)
         self._eps_abs = positive("eps_abs", eps_abs)
         if not (isinstance(max_iter, int) and max_iter > 0):
@@ -368,9 +374,9 @@ class TaskStack:
     def _fast_plan(self) -> tuple[int, np.ndarray | None] | None:
         """Whether :meth:`_solve_fast` applies: ``(primary rows, W⁻¹ diagonal or None)``, else ``None``.
 
-        It applies to "paper", "nullspace" and (without dynamics) "qp" stacks whose first level is one task of one
-        or two rows that may move every stack joint, followed by nothing or by one joint-space task on every
-        stack joint (a q̈_null reference, eq 29 and 31): the paper's COG + RRC stack.
+        It applies to "paper", "nullspace" and (without dynamics) "qp" and "qp-paper" stacks whose first level is
+        one task of one or two rows that may move every stack joint, followed by nothing or by one joint-space task
+        on every stack joint (a q̈_null reference, eq 29 and 31): the paper's COG + RRC stack.
         """
         first, rest = self.levels[0], self.levels[1:]
         if self.method == "qp-weighted" or self._dyn is not None:
@@ -416,7 +422,7 @@ class TaskStack:
             pinv = jw[0] / g  # the exact (undamped) inverse, a row: J⁺ = pinv[:, None]
             x = pinv * float(b[0])
             if phi is not None:
-                if self.method == "paper":
+                if self.method in _PAPER_METHODS:
                     x = x + phi
                 else:  # eq 29: x + step − J⁺·J·step, step = φ − x
                     step = phi - x
@@ -430,7 +436,7 @@ class TaskStack:
             t0, t1 = b.tolist()
             x = np.dot((i00 * t0 + i01 * t1, i01 * t0 + i11 * t1), jw)
             if phi is not None:
-                if self.method == "paper":  # eq 31
+                if self.method in _PAPER_METHODS:  # eq 31
                     x = x + phi
                 else:  # eq 29: x + step − J⁺·J·step, step = φ − x
                     step = phi - x
@@ -442,12 +448,12 @@ class TaskStack:
                 configuration.q[self.joints.idx_q], configuration.v[self.joints.idx_v]
             )
             pairs = list(zip(lb.tolist(), x.tolist(), ub.tolist(), strict=True))
-            if self.method == "qp":
+            if self.method in ("qp", "qp-paper"):
                 if not self._qp_shortcut or relaxed.any() or not all([lo <= u <= hi for lo, u, hi in pairs]):
                     return None  # a bound is active (or relaxed): the QP has work to do
             elif not all([lo - 1e-9 <= u <= hi + 1e-9 for lo, u, hi in pairs]):
                 notes.append(f"acceleration/position/velocity bounds violated (method {self.method!r} ignores them)")
-        elif self.method == "qp" and not self._qp_shortcut:
+        elif self.method in ("qp", "qp-paper") and not self._qp_shortcut:
             return None
         for level in self.levels:
             level.damped = False
@@ -568,7 +574,6 @@ class TaskStack:
             if relaxed.any():
                 names = [self.joints.names[i] for i in np.flatnonzero(relaxed)] if len(self.joints) == n else relaxed
                 notes.append(f"position/velocity limits unreachable within the acceleration bounds on {names}")
-        reg_w = self._reg_w
         if self.method == "qp-weighted":
             for level in self.levels:
                 level.damped = False
@@ -581,6 +586,8 @@ class TaskStack:
             if not ok:
                 return self._fallback(name, 1, lb, ub, notes)
             return x, Status.SOLVED
+        if self.method == "qp-paper":
+            return self._qp_paper(dyn, lb, ub, C, lo, hi, eq_dyn, notes)
         # Tie-break toward the analytic strict-priority solution of each level: when no bound is active it is that
         # level's optimum, so the regularisation then biases nothing; otherwise it picks the closest optimum.
         targets: list[np.ndarray] = []
@@ -592,6 +599,31 @@ class TaskStack:
         # term zero). So x is the QP hierarchy's answer, obtained without calling the solver.
         if self._qp_shortcut and self._analytic_is_optimal(dyn, targets[-1], lb, ub):
             return targets[-1], Status.SOLVED
+        return self._sequential_qps(targets, C, lo, hi, lb, ub, eq_dyn, notes)
+
+    def _qp_paper(self, dyn, lb, ub, C, lo, hi, eq_dyn, notes: list[str]) -> tuple[np.ndarray, Status]:
+        """Eq 31 as a QP hierarchy: each level asks for what eq 31's solution x₃₁ gives it, under the bounds.
+
+        With b_k = A_k·x₃₁ every level is met exactly by x₃₁, so when x₃₁ satisfies the bounds it is the answer
+        (the paper's method, unchanged); when a bound binds, level 1 keeps as much of the paper's primary task
+        acceleration as the bounds allow, the lower levels what remains, and the tie-break pulls toward x₃₁.
+        """
+        x_paper = self._paper()
+        if self._qp_shortcut and self._analytic_is_optimal(dyn, x_paper, lb, ub):
+            return x_paper, Status.SOLVED
+        requested = [level.b for level in self.levels]
+        for level in self.levels:
+            level.b = level.A @ x_paper
+        try:
+            return self._sequential_qps([x_paper] * len(self.levels), C, lo, hi, lb, ub, eq_dyn, notes)
+        finally:
+            for level, b in zip(self.levels, requested, strict=True):
+                level.b = b
+
+    def _sequential_qps(self, targets, C, lo, hi, lb, ub, eq_dyn, notes: list[str]) -> tuple[np.ndarray, Status]:
+        """One warm-started QP per level, each keeping the levels above at their optimum (strict priority)."""
+        n = self.n
+        reg_w = self._reg_w
         x_prev = np.zeros(n)
         status = Status.SOLVED
         for k, (level, qp) in enumerate(zip(self.levels, self._qps, strict=True)):
