@@ -131,10 +131,10 @@ class WheelStabiliser:
     """The wheel's acceleration reference from the body angle and the drive command (module docstring).
 
     Args:
-        gains: K_pd, K_vd, K_px, K_vx, K_p, K_v and the period.
+        gains: K_pd, K_vd, K_px, K_vx, K_ix, K_p, K_v and the period.
         wheel_radius: R [m].
         interaction: −c_a/c_w of :func:`interaction_coefficients` (zeros disable the interactive term).
-        lean_angle: body angle per unit forward acceleration [rad per m/s²]: θ0cmd = lean_angle·a*. The paper
+        lean_angle: body angle per unit forward acceleration [rad per m/s²]: θ0cmd = lean_angle·ẍ_cmd. The paper
             commands θ0cmd = 0 (standing still, it is 0 here too); driving, the body leans the COG where the
             acceleration needs it (:func:`cog_lean_per_acceleration` divided by the COG height).
     """

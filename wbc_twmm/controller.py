@@ -254,7 +254,7 @@ class WholeBodyController:
         q[self._q_arm] = [a - t / k for a, t, k in zip(angles, tau_int, self._stiffness_floats, strict=True)]
         return tau_int
 
-    def _start(self, m: Measurement, tau_int: np.ndarray) -> None:
+    def _start(self, m: Measurement, tau_int: list[float]) -> None:
         """First tick: start the observers as if the robot had been at rest with the measured currents."""
         held = self._arm_kt * m.arm_currents
         self._arm_dob.reset(0.0, held)

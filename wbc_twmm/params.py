@@ -10,7 +10,7 @@ constants, contact) is chosen here and justified in each field's comment; ``docs
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 
 ARM_JOINTS = ("arm1", "arm2", "arm3")
 """Names of the three actuated, flexible arm joints."""
@@ -197,10 +197,6 @@ class RobotParams:
     def upper_mass(self) -> float:
         """m0 + M1, the mass carried by the passive joint [kg]."""
         return sum(self.masses)
-
-    def with_changes(self, **changes: object) -> RobotParams:
-        """A copy with some fields replaced (validated like a new instance)."""
-        return replace(self, **changes)
 
     def as_dict(self) -> dict:
         """Plain nested dict (JSON-ready) of every field."""
