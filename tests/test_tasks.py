@@ -11,6 +11,7 @@ from wbc_twmm.tasks import (
     JointSubset,
     PostureTask,
     ResonanceRatioTask,
+    StaleStateError,
     TaskTargetError,
 )
 
@@ -112,11 +113,33 @@ def test_com_relative_to_another_joint_against_finite_differences(panda):
         pin.centerOfMass(panda, data, qq, True)
         return data.oMi[j4].act(data.com[j4]) - data.oMi[j2].translation
 
+    np.testing.assert_allclose(task.position, rel(q), atol=1e-12)
     h = 1e-6
     jac_fd = np.column_stack([(rel(q + h * e) - rel(q - h * e)) / (2 * h) for e in np.eye(panda.nv)])
     np.testing.assert_allclose(task.jacobian, jac_fd, atol=1e-8)
     hh = 1e-4
     np.testing.assert_allclose(task.drift, (rel(q + hh * v) - 2 * rel(q) + rel(q - hh * v)) / hh**2, atol=1e-5)
+    # The subtree alone, in the world frame, on two axes.
+    alone = CoMTask(panda, subtree="panda_joint4", axes="yz")
+    alone.set_target(np.zeros(2))
+    alone.update(Configuration(panda, q, v))
+    pin.centerOfMass(panda, data, q, True)
+    np.testing.assert_allclose(alone.position, data.oMi[j4].act(data.com[j4])[1:], atol=1e-12)
+
+
+def test_drift_is_that_of_the_tasks_state_or_refused(robot):
+    """The COG drift is formed on first read; after the configuration moved on it is refused, not mixed up."""
+    q, v = twmm_state(robot, [0.1, 0.5, -0.7, 0.3], [0.4, -0.8, 1.1, 0.6])
+    config = Configuration(robot.model, q, v)
+    task = cog_task(robot)
+    task.update(config)
+    config.update(q, 2.0 * v)
+    with pytest.raises(StaleStateError, match="changed"):
+        _ = task.drift
+    task.update(config)
+    again = cog_task(robot)
+    again.update(Configuration(robot.model, q, v))
+    np.testing.assert_allclose(task.drift, 4.0 * again.drift, atol=1e-12)  # J̇·v is quadratic in v
 
 
 def test_update_joints_from_measurements_equals_full_update(robot):
@@ -151,6 +174,8 @@ def test_joint_space_tasks(robot):
     rrc.update(config)
     # eq 37 on the arm (errors: position 0, velocity (1, −2, 2)), eq 36 on θ0.
     np.testing.assert_allclose(rrc.acceleration, [30.0 - 1.0, -40.0 + 2.0, 20.0, 0.0])
+    np.testing.assert_allclose(rrc.error, 0.0, atol=1e-15)
+    np.testing.assert_allclose(rrc.error_rate, [1.0, -2.0, 2.0, 0.0])  # θ0's row is q̈ = 0: no error reported
     assert rrc.dim == 4 and rrc.jacobian[3, robot.joints["body"].idx_v] == 1.0
     np.testing.assert_allclose(rrc.drift, 0.0)
 

@@ -155,6 +155,7 @@ class _Level:
         self.joint_space = self.single and isinstance(only, JointSpaceTask)
         self.unit_scale = bool(np.all(self.scale == 1.0))
         self.identity_order = self.full_joint_pos is not None and bool(np.all(self.full_joint_pos == np.arange(n)))
+        self.to_stack_order = None if self.full_joint_pos is None else np.argsort(self.full_joint_pos)
         self.pending: tuple | None = None  # (jacobian, acceleration, drift, cols, drift?) not yet put in A, b
 
     def assemble(self, config: Configuration, cols: np.ndarray, drift: bool) -> None:
@@ -163,7 +164,7 @@ class _Level:
         if self.single:
             task = self.tasks[0]
             task.update(config)
-            self.fill(task.jacobian, task.acceleration, task.drift, cols, drift)
+            self.fill(task.jacobian, task.acceleration, task.drift if drift else None, cols, drift)
             return
         for task, sl in zip(self.tasks, self.slices, strict=True):
             task.update(config)
@@ -175,7 +176,9 @@ class _Level:
                 np.take(task.jacobian, cols, axis=1, out=rows)
                 rows *= scale[:, None]
 
-    def fill(self, jacobian: np.ndarray, acceleration: np.ndarray, drift_term: np.ndarray, cols, drift: bool) -> None:
+    def fill(
+        self, jacobian: np.ndarray, acceleration: np.ndarray, drift_term: np.ndarray | None, cols, drift: bool
+    ) -> None:
         """A and b of a single-task level from its task's (already updated) arrays."""
         if self.joint_space:
             self.b = acceleration if self.unit_scale else acceleration * self.scale
@@ -190,11 +193,7 @@ class _Level:
     def reference(self) -> np.ndarray:
         """q̈_null in stack order, for a full-joint level (unscaled)."""
         acc = self.tasks[0].acceleration
-        if self.identity_order:
-            return acc
-        phi = np.empty(len(self.full_joint_pos))
-        phi[self.full_joint_pos] = acc
-        return phi
+        return acc if self.identity_order else acc.take(self.to_stack_order)
 
     def residual(self, x: np.ndarray) -> float:
         """‖J·q̈ + J̇·v − ẍ_des‖ over the level's rows, unscaled."""
@@ -390,58 +389,50 @@ class TaskStack:
     def _solve_fast(self, configuration: Configuration, qdd: np.ndarray) -> StackSolution | None:
         """The same solution as the general path, with fewer array operations (closed-form gram inverse).
 
-        The gram matrix J·W⁻¹·Jᵀ is inverted in closed form when its smallest eigenvalue is at least ε² (the
-        undamped case of :func:`~wbc_twmm.tasks.linalg.weighted_pinv`, same test); otherwise, or when a QP bound
-        is active, it returns ``None`` after updating the tasks, and :meth:`solve` continues on the general path.
+        With a reference φ on every joint, eq 29's J⁺b + (I − J⁺J)·φ is computed as φ + J⁺·(b − J·φ) (the same
+        vector, one product fewer) and eq 31's J⁺b + φ as it stands. The gram matrix J·W⁻¹·Jᵀ is inverted in
+        closed form when its smallest eigenvalue is at least ε² (the undamped case of
+        :func:`~wbc_twmm.tasks.linalg.weighted_pinv`, same test); otherwise, or when a QP bound is active, it
+        returns ``None`` after updating the tasks, and :meth:`solve` continues on the general path.
         """
         m, w_inv = self._fast
-        cols = self._cols
+        cols, drift = self._cols, self.drift
         first = self.levels[0]
         task = first.tasks[0]
         task.update(configuration)
-        jac, acc, drift_term = task.jacobian, task.acceleration, task.drift
-        first.pending = (jac, acc, drift_term, cols, self.drift)
+        jac, acc = task.jacobian, task.acceleration
+        drift_term = task.drift if drift else None
+        first.pending = (jac, acc, drift_term, cols, drift)
+        A = jac[:, cols] if isinstance(cols, slice) else jac.take(cols, axis=1)
+        b = acc - drift_term if drift else acc
+        if not first.unit_scale:
+            A = A * first.scale[:, None]
+            b = b * first.scale
         phi = None
         if len(self.levels) > 1:
             second = self.levels[1]
             ref_task = second.tasks[0]
             ref_task.update(configuration)
-            second.pending = (ref_task.jacobian, ref_task.acceleration, ref_task.drift, cols, self.drift)
+            second.pending = (ref_task.jacobian, ref_task.acceleration, None, cols, False)  # a joint-space task
             phi = second.reference()
-        A = jac[:, cols] if isinstance(cols, slice) else jac.take(cols, axis=1)
-        b = acc - drift_term if self.drift else acc
-        if not first.unit_scale:
-            A = A * first.scale[:, None]
-            b = b * first.scale
+            if self.method not in _PAPER_METHODS:
+                b = b - A.dot(phi)  # eq 29 as φ + J⁺·(b − J·φ)
         jw = A if w_inv is None else A * w_inv
         eps2 = self.threshold * self.threshold
         if m == 1:
             g = float(jw[0].dot(A[0]))
             if not g >= eps2:
                 return None
-            pinv = jw[0] / g  # the exact (undamped) inverse, a row: J⁺ = pinv[:, None]
-            x = pinv * float(b[0])
-            if phi is not None:
-                if self.method in _PAPER_METHODS:
-                    x = x + phi
-                else:  # eq 29: x + step − J⁺·J·step, step = φ − x
-                    step = phi - x
-                    x = x + step - pinv * float(A[0].dot(step))
+            x = jw[0] * (float(b[0]) / g)  # the exact (undamped) inverse J⁺ = (J·W⁻¹)ᵀ/g
         else:
             (a, c01), (_, c) = jw.dot(A.T).tolist()
             if not 0.5 * (a + c) - math.hypot(0.5 * (a - c), c01) >= eps2:
                 return None
             det = a * c - c01 * c01
-            i00, i01, i11 = c / det, -c01 / det, a / det  # the 2x2 inverse in closed form
             t0, t1 = b.tolist()
-            x = np.dot((i00 * t0 + i01 * t1, i01 * t0 + i11 * t1), jw)
-            if phi is not None:
-                if self.method in _PAPER_METHODS:  # eq 31
-                    x = x + phi
-                else:  # eq 29: x + step − J⁺·J·step, step = φ − x
-                    step = phi - x
-                    s0, s1 = A.dot(step).tolist()
-                    x = x + step - np.dot((i00 * s0 + i01 * s1, i01 * s0 + i11 * s1), jw)
+            x = np.dot(((c * t0 - c01 * t1) / det, (a * t1 - c01 * t0) / det), jw)  # the 2x2 inverse, closed form
+        if phi is not None:
+            x = x + phi
         notes: list[str] = []
         if self._limits is not None:
             lb, ub, relaxed = self._limits.acceleration_bounds(

@@ -12,7 +12,7 @@ Typical use::
 
 from .base import JointSpaceTask, Task, TaskTargetError
 from .com import CoMTask
-from .configuration import Configuration
+from .configuration import Configuration, StaleStateError
 from .joint_tasks import JointDampingTask, PostureTask, ResonanceRatioTask
 from .joints import JointSubset
 from .limits import Dynamics, JointLimits
@@ -28,6 +28,7 @@ __all__ = [
     "JointSubset",
     "PostureTask",
     "ResonanceRatioTask",
+    "StaleStateError",
     "Task",
     "TaskTargetError",
     "example_robot_data_share",

@@ -25,7 +25,7 @@ class Task(abc.ABC):
     - ``error``: x_ref − x [unit], shape (dim,);
     - ``error_rate``: ẋ_ref − ẋ [unit/s];
     - ``jacobian``: J = ∂x/∂q over the model's velocity coordinates, shape (dim, nv) [unit/rad];
-    - ``drift``: J̇·v [unit/s²];
+    - ``drift``: J̇·v [unit/s²] (a task may compute it on first read; it stays that of the last update);
     - ``acceleration``: the desired task acceleration ẍ_des = ẍ_ff + Kp·error + Kd·error_rate [unit/s²] (eq 32).
 
     Attributes:
@@ -60,11 +60,12 @@ class Task(abc.ABC):
         self.weight = positive(f"{self.name}.weight", weight)
         self.movable_joints = as_subset(model, movable_joints, f"{self.name}.movable_joints")
         self.acceleration_unit = self.acceleration_unit or f"{self.unit}/s²"
-        self.error = np.zeros(dim)
-        self.error_rate = np.zeros(dim)
+        self._error = np.zeros(dim)
+        self._error_rate = np.zeros(dim)
         self.jacobian = np.zeros((dim, model.nv))
-        self.drift = np.zeros(dim)
         self.acceleration = np.zeros(dim)
+        self._zero_drift = np.zeros(dim)
+        self._zero_drift.flags.writeable = False
 
     def set_gains(
         self, kp: float | Sequence[float] | np.ndarray, kd: float | Sequence[float] | np.ndarray | None = None
@@ -77,6 +78,21 @@ class Task(abc.ABC):
     def set_weight(self, weight: float) -> None:
         """Set the relative weight used in weighted groups and in the weighted QP."""
         self.weight = positive(f"{self.name}.weight", weight)
+
+    @property
+    def error(self) -> np.ndarray:
+        """x_ref − x [unit] at the last :meth:`update`."""
+        return self._error
+
+    @property
+    def error_rate(self) -> np.ndarray:
+        """ẋ_ref − ẋ [unit/s] at the last :meth:`update`."""
+        return self._error_rate
+
+    @property
+    def drift(self) -> np.ndarray:
+        """J̇·v [unit/s²] at the state of the last :meth:`update`; zero unless a task's Jacobian varies."""
+        return self._zero_drift
 
     @abc.abstractmethod
     def update(self, configuration: Configuration) -> None:
@@ -116,7 +132,8 @@ class JointSpaceTask(Task):
         super().__init__(model, subset.nv, name=name, **kwargs)
         self.joints = subset
         self.idx_v = subset.idx_v
-        self._idx_q = subset.idx_q
+        self._idx_q = subset.index_q  # slices where contiguous: views are cheaper than gathers
+        self._index_v = subset.index_v
         self.jacobian[np.arange(subset.nv), subset.idx_v] = 1.0
 
     def _vector(self, field: str, value: object) -> np.ndarray:

@@ -9,7 +9,7 @@ import pinocchio as pin
 
 from .base import Task, TaskTargetError
 from .checks import finite_vector
-from .configuration import Configuration
+from .configuration import Configuration, StaleStateError
 from .joints import JointSubset
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -76,6 +76,8 @@ class CoMTask(Task):
         self._feedforward = False  # whether the target has an ẍ_cmd to add (zero: the sum is the same without it)
         self._bound: Configuration | None = None
         self._views: tuple[np.ndarray, ...] = ()
+        self._state: tuple[Configuration | None, int] = (None, 0)  # the configuration and generation last read
+        self._drift: np.ndarray | None = None
 
     def _joint_id(self, model: pin.Model, field: str, joint: str) -> int:
         if not isinstance(joint, str) or joint == "universe" or not model.existJointName(joint):
@@ -99,61 +101,61 @@ class CoMTask(Task):
         """(x_cmd, ẋ_cmd, ẍ_cmd), or ``None`` before :meth:`set_target`."""
         return self._target
 
-    def measure(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray]:
-        """(x [m], ẋ [m/s]) of the task at the configuration's state, on the task's axes."""
-        pos, jac, _ = self._kinematics(configuration)
-        return pos[self._rows], (jac @ configuration.v)[self._rows]
-
     def _bind(self, configuration: Configuration) -> None:
-        """Keep views of the ``configuration.data`` entries read every tick (they alias Pinocchio's Data)."""
-        data = configuration.data
-        root, origin = self.root_id, self.origin_id
-        placement = data.oMi[root]
+        """Keep views of the configuration's per-tick arrays (they alias Pinocchio's Data, valid for its lifetime)."""
+        origin = self.origin_id
         self._views = (
-            data.com[root],
-            data.acom[root],
-            placement.rotation,
-            placement.translation,
-            None if origin is None else data.oMi[origin].translation,
+            configuration.com_position(self.root_id),
+            None if origin is None else configuration.joint_translation(origin),
         )
         self._bound = configuration
 
-    def _kinematics(self, configuration: Configuration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x [m], J [m/rad], J̇·v [m/s²]) on all three axes, relative to the chosen origin (fresh arrays)."""
-        if configuration is not self._bound:
-            self._bind(configuration)
-        com, acom, rot, trans, origin_trans = self._views
-        root, origin = self.root_id, self.origin_id
-        jac = configuration.com_jacobian(root)
-        if root == 0:
-            pos, acc = com.copy(), acom.copy()
-        else:
-            # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i, about its origin.
-            pos = rot.dot(com)
-            if origin != root:
-                pos += trans
-            acc = rot.dot(acom)
-        if origin is not None:
-            if origin != root:
-                pos -= origin_trans
-            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
-            acc -= pin.getClassicalAcceleration(self.model, configuration.data, origin, pin.LOCAL_WORLD_ALIGNED).linear
-        return pos, jac, acc
-
     def update(self, configuration: Configuration) -> None:
-        """Refresh error, Jacobian, drift and desired acceleration (eq 28, 33)."""
+        """Refresh position, velocity, Jacobian, error and desired acceleration (eq 28, 33).
+
+        The drift J̇·v is computed when :attr:`drift` is first read, from the same tick's state.
+        """
         target = self._target
         if target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
-        pos, jac, acc = self._kinematics(configuration)  # whole rows are faster than strided row slices
+        root, origin = self.root_id, self.origin_id
+        jac = configuration.com_jacobian(root)
+        if configuration is not self._bound:
+            self._bind(configuration)
+        com, origin_trans = self._views
+        if origin is None:
+            pos = com.copy()
+        else:
+            pos = com - origin_trans
+            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
         rows = self._rows
         self.jacobian = jac = jac[rows]
         self.position = pos = pos[rows]
-        self.drift = acc[rows]
         self.velocity = vel = jac.dot(configuration.v)
-        self.error = error = target[0] - pos
-        self.error_rate = error_rate = target[1] - vel
+        self._error = error = target[0] - pos
+        self._error_rate = error_rate = target[1] - vel
         acceleration = self.kp * error
         if self._feedforward:
             acceleration = target[2] + acceleration
         self.acceleration = acceleration + self.kd * error_rate
+        self._state = (configuration, configuration.generation)
+        self._drift = None
+
+    @property
+    def drift(self) -> np.ndarray:
+        """J̇·v [m/s²] on the task's axes at the state of the last :meth:`update` (eq 28).
+
+        Raises:
+            StaleStateError: the configuration was updated since the task was.
+        """
+        if self._drift is None:
+            configuration, generation = self._state
+            if configuration is None:
+                return np.zeros(self.dim)
+            if configuration.generation != generation:
+                raise StaleStateError(f"{self.name}.drift: the configuration changed since the task's update")
+            acc = configuration.com_drift(self.root_id)
+            if self.origin_id is not None:
+                acc -= configuration.joint_drift(self.origin_id)
+            self._drift = acc[self._rows]
+        return self._drift

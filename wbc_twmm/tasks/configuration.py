@@ -1,4 +1,4 @@
-"""The robot state seen by the tasks: q and v, with the kinematics run once per tick."""
+"""The robot state seen by the tasks: q and v, with the kinematics run on demand, at most once per tick."""
 
 from __future__ import annotations
 
@@ -11,13 +11,21 @@ from .checks import finite_vector
 from .joints import JointSubset
 
 
-class Configuration:
-    """Joint positions and velocities of a Pinocchio model, and the kinematics every task reads from.
+class StaleStateError(RuntimeError):
+    """A quantity of an earlier tick was requested after the configuration moved on."""
 
-    :meth:`update` runs ``pin.centerOfMass(model, data, q, v, 0)`` once: it fills the joint placements, the joint
-    velocities, the joint accelerations at q̈ = 0 (so every acceleration read here is a drift term J̇·v) and the
-    centres of mass of all subtrees. Jacobians are computed on first request in each tick, on a second ``Data``, and
-    cached until the next update.
+
+class Configuration:
+    """Joint positions and velocities of a Pinocchio model, and the kinematics the tasks read from it.
+
+    :meth:`update` only stores the state. The kinematics run the first time a task asks for them in a tick, and
+    only as far as asked (Pinocchio's ``Data`` objects are kept, never rebuilt):
+
+    - :meth:`com_jacobian` runs ``pin.jacobianSubtreeCenterOfMass`` (or ``pin.jacobianCenterOfMass`` for the
+      whole robot): joint placements, the subtree's centre of mass and its Jacobian, and the Jacobians of the
+      joints supporting the subtree root;
+    - :meth:`com_drift` and :meth:`joint_drift` run ``pin.centerOfMass(q, v, 0)`` once: accelerations at q̈ = 0,
+      so that every acceleration read is a drift term J̇·v.
 
     The state can come from a full Pinocchio q (:meth:`update`) or from measured values of some joints only
     (:meth:`update_joints`, e.g. encoder angles and velocities); the other coordinates keep their last values
@@ -25,24 +33,30 @@ class Configuration:
 
     Attributes:
         model: the Pinocchio model.
-        data: kinematics of the current state (read-only for the tasks).
         q: configuration [rad or m], shape (model.nq,). A copy: edit it through :meth:`update`.
         v: velocity [rad/s or m/s], shape (model.nv,).
+        generation: incremented by every update; tasks use it to tell that their cached quantities are stale.
     """
 
     def __init__(self, model: pin.Model, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         self.model = model
-        self.data = model.createData()
-        self._data_jac = model.createData()
+        self._data_jac = model.createData()  # placements, Jacobians, subtree COMs (position level)
+        self._data_drift = model.createData()  # accelerations at q̈ = 0 (drift terms)
         self.q = pin.neutral(model)
         self.v = np.zeros(model.nv)
         self._zero = np.zeros(model.nv)
         self._com_jac: dict[int, np.ndarray] = {}
+        self._com_views: dict[int, np.ndarray] = {}
+        self._translation_views: dict[int, np.ndarray] = {}
+        self._drift_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.generation = 0
         self._joint_jac_ready = False
+        self._last_root: int | None = None
+        self._drift_ready = False
         self.update(self.q if q is None else q, v)
 
     def update(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
-        """Set the whole state and run the kinematics.
+        """Set the whole state.
 
         Args:
             q: configuration, shape (nq,).
@@ -62,10 +76,10 @@ class Configuration:
             if v.shape != self.v.shape or not math.isfinite(v.dot(v)):
                 finite_vector("v", v, self.model.nv)
             self.v[:] = v
-        self._refresh()
+        self._invalidate()
 
     def update_joints(self, joints: JointSubset, q: np.ndarray, v: np.ndarray) -> None:
-        """Set the positions and velocities of some joints (e.g. measured ones) and run the kinematics.
+        """Set the positions and velocities of some joints (e.g. measured ones).
 
         Args:
             joints: which joints ``q`` and ``v`` describe, in this order.
@@ -79,50 +93,56 @@ class Configuration:
             raise ValueError("joints: the joint subset was built on a different model")
         self.q[joints.idx_q] = finite_vector("q", q, joints.nq)
         self.v[joints.idx_v] = finite_vector("v", v, joints.nv)
-        self._refresh()
+        self._invalidate()
 
-    def _refresh(self) -> None:
-        pin.centerOfMass(self.model, self.data, self.q, self.v, self._zero, True)
-        self._com_jac.clear()
+    def _invalidate(self) -> None:
+        self.generation += 1
+        if self._com_jac:
+            self._com_jac.clear()
         self._joint_jac_ready = False
-        self._last_root: int | None = None
+        self._last_root = None
+        self._drift_ready = False
 
-    # -- quantities read by the tasks -------------------------------------------------------------------------
-    def com_state(self, root_joint_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Centre of mass of the subtree rooted at a joint (0: the whole robot), in the world frame.
-
-        Returns:
-            (position [m], velocity [m/s], drift acceleration J̇·v [m/s²]), each of shape (3,).
-        """
-        d = self.data
-        if root_joint_id == 0:
-            return d.com[0].copy(), d.vcom[0].copy(), d.acom[0].copy()
-        # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i.
-        placement = d.oMi[root_joint_id]
-        rot = placement.rotation
-        return placement.act(d.com[root_joint_id]), rot @ d.vcom[root_joint_id], rot @ d.acom[root_joint_id]
-
+    # -- position level (one Jacobian pass) ----------------------------------------------------------------------
     def com_jacobian(self, root_joint_id: int) -> np.ndarray:
-        """Jacobian of the subtree centre of mass in the world frame, shape (3, nv) [m/rad or m/m]."""
+        """Jacobian of the subtree centre of mass in the world frame, shape (3, nv) [m/rad or m/m].
+
+        Args:
+            root_joint_id: the subtree's root joint (0: the whole robot).
+        """
         jac = self._com_jac.get(root_joint_id)
         if jac is None:
-            jac = pin.jacobianSubtreeCenterOfMass(self.model, self._data_jac, self.q, root_joint_id)
+            m, d = self.model, self._data_jac
+            if root_joint_id == 0:
+                jac = pin.jacobianCenterOfMass(m, d, self.q, False)
+            else:
+                jac = pin.jacobianSubtreeCenterOfMass(m, d, self.q, root_joint_id)
             self._com_jac[root_joint_id] = jac
             self._last_root = root_joint_id
         return jac
 
-    def joint_origin_state(self, joint_id: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Origin of a joint's frame in the world frame.
+    def com_position(self, root_joint_id: int) -> np.ndarray:
+        """Subtree centre of mass in the world frame [m], shape (3,): a view, valid until the next update.
 
-        Returns:
-            (position [m], velocity [m/s], classical drift acceleration [m/s²] at q̈ = 0), each of shape (3,).
+        Both Pinocchio functions of :meth:`com_jacobian` leave it in ``data.com[root]`` in the world frame.
         """
-        m, d, frame = self.model, self.data, pin.LOCAL_WORLD_ALIGNED
-        return (
-            d.oMi[joint_id].translation.copy(),
-            pin.getVelocity(m, d, joint_id, frame).linear,
-            pin.getClassicalAcceleration(m, d, joint_id, frame).linear,
-        )
+        self.com_jacobian(root_joint_id)
+        view = self._com_views.get(root_joint_id)
+        if view is None:
+            view = self._com_views[root_joint_id] = self._data_jac.com[root_joint_id]
+        return view
+
+    def joint_translation(self, joint_id: int) -> np.ndarray:
+        """Origin of a joint's frame in the world frame [m], shape (3,): a view, valid until the next update.
+
+        Call it after :meth:`com_jacobian` or :meth:`joint_jacobian` of this tick (they place every joint).
+        """
+        if self._last_root is None and not self._joint_jac_ready:
+            self._joint_jacobians()
+        view = self._translation_views.get(joint_id)
+        if view is None:
+            view = self._translation_views[joint_id] = self._data_jac.oMi[joint_id].translation
+        return view
 
     def joint_jacobian(self, joint_id: int, supported_root: int | None = None) -> np.ndarray:
         """Jacobian of a joint frame, world-aligned axes at the joint origin, shape (6, nv): linear rows first.
@@ -133,6 +153,33 @@ class Configuration:
                 was that subtree's, the joint's Jacobian is already there and is not recomputed.
         """
         if not (self._joint_jac_ready or (supported_root is not None and supported_root == self._last_root)):
-            pin.computeJointJacobians(self.model, self._data_jac, self.q)
-            self._joint_jac_ready = True
+            self._joint_jacobians()
         return pin.getJointJacobian(self.model, self._data_jac, joint_id, pin.LOCAL_WORLD_ALIGNED)
+
+    def _joint_jacobians(self) -> None:
+        pin.computeJointJacobians(self.model, self._data_jac, self.q)
+        self._joint_jac_ready = True
+
+    # -- acceleration level (one pass at q̈ = 0) ------------------------------------------------------------------
+    def com_drift(self, root_joint_id: int) -> np.ndarray:
+        """Drift acceleration J̇·v of a subtree centre of mass in the world frame [m/s²], shape (3,)."""
+        d = self._drift_data()
+        views = self._drift_views.get(root_joint_id)
+        if views is None:
+            views = self._drift_views[root_joint_id] = (d.oMi[root_joint_id].rotation, d.acom[root_joint_id])
+        rotation, acom = views
+        if root_joint_id == 0:
+            return acom.copy()
+        # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i.
+        return rotation.dot(acom)
+
+    def joint_drift(self, joint_id: int) -> np.ndarray:
+        """Classical drift acceleration of a joint's origin at q̈ = 0, world axes [m/s²], shape (3,)."""
+        d = self._drift_data()
+        return pin.getClassicalAcceleration(self.model, d, joint_id, pin.LOCAL_WORLD_ALIGNED).linear
+
+    def _drift_data(self) -> pin.Data:
+        if not self._drift_ready:
+            pin.centerOfMass(self.model, self._data_drift, self.q, self.v, self._zero, True)
+            self._drift_ready = True
+        return self._data_drift

@@ -55,9 +55,9 @@ class PostureTask(JointSpaceTask):
         if self._target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         q_ref, v_ref, a_ff = self._target
-        self.error = q_ref - configuration.q[self._idx_q]
-        self.error_rate = v_ref - configuration.v[self.idx_v]
-        self.acceleration = a_ff + self.kp * self.error + self.kd * self.error_rate
+        self._error = q_ref - configuration.q[self._idx_q]
+        self._error_rate = v_ref - configuration.v[self._index_v]
+        self.acceleration = a_ff + self.kp * self._error + self.kd * self._error_rate
 
 
 class JointDampingTask(JointSpaceTask):
@@ -95,8 +95,8 @@ class JointDampingTask(JointSpaceTask):
 
     def update(self, configuration: Configuration) -> None:
         """Refresh the velocity error and the desired acceleration (eq 34)."""
-        self.error = self._v_cmd - configuration.v[self.idx_v]
-        self.acceleration = self.kd * self.error
+        self._error = self._v_cmd - configuration.v[self._index_v]
+        self.acceleration = self.kd * self._error
 
 
 class ResonanceRatioTask(JointSpaceTask):
@@ -151,6 +151,7 @@ class ResonanceRatioTask(JointSpaceTask):
         self.kp, self.kd, self.kr = kpn_v, kvn_v, kr_v
         self._target: tuple[np.ndarray, np.ndarray] | None = None
         self._tau = np.zeros(self.dim)
+        self._errors: tuple[np.ndarray, np.ndarray] | None = None  # (q_cmd − q, q̇_cmd − q̇), zero rows unmasked
 
     def set_target(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
         """Set q_cmd [rad] and q̇_cmd [rad/s] (zero if omitted) over the acting joints."""
@@ -174,15 +175,29 @@ class ResonanceRatioTask(JointSpaceTask):
             self.kd[:n] = gain_vector(f"{self.name}.kvn", kd, n)
 
     def update(self, configuration: Configuration) -> None:
-        """Refresh the error and the desired acceleration (eq 35-37)."""
+        """Refresh the desired acceleration (eq 35-37); the errors are formed when read.
+
+        On the zero joints the gains are zero, so their rows come out as exactly 0 without masking.
+        """
         if self._target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         q_cmd, v_cmd = self._target
-        n = self._n_act
-        error = q_cmd - configuration.q[self._idx_q]
-        error_rate = v_cmd - configuration.v[self.idx_v]
-        error[n:] = 0.0
-        error_rate[n:] = 0.0
-        self.error = error
-        self.error_rate = error_rate
+        self._errors = error, error_rate = q_cmd - configuration.q[self._idx_q], v_cmd - configuration.v[self._index_v]
         self.acceleration = self.kp * error + self.kd * error_rate - self.kr * self._tau
+
+    @property
+    def error(self) -> np.ndarray:
+        """q_cmd − q [rad] on the acting joints, 0 on the zero joints (as of the last update)."""
+        return self._masked(0)
+
+    @property
+    def error_rate(self) -> np.ndarray:
+        """q̇_cmd − q̇ [rad/s] on the acting joints, 0 on the zero joints (as of the last update)."""
+        return self._masked(1)
+
+    def _masked(self, which: int) -> np.ndarray:
+        if self._errors is None:
+            return np.zeros(self.dim)
+        value = self._errors[which].copy()
+        value[self._n_act :] = 0.0
+        return value

@@ -19,6 +19,9 @@ class JointSubset:
         joint_ids: Pinocchio joint ids.
         idx_q: indices into q of the joints' coordinates, concatenated in the order of ``names``.
         idx_v: indices into v (and into q̈, τ, Jacobian columns), same order.
+        index_q: ``idx_q`` as a slice when the coordinates are contiguous and in order (indexing then gives a
+            view, which is cheaper), else ``idx_q`` itself.
+        index_v: the same for ``idx_v``.
     """
 
     def __init__(self, model: pin.Model, names: Sequence[str]) -> None:
@@ -44,6 +47,8 @@ class JointSubset:
         self.joint_ids: tuple[int, ...] = tuple(ids)
         self.idx_q = np.array(idx_q, dtype=np.intp)
         self.idx_v = np.array(idx_v, dtype=np.intp)
+        self.index_q = _as_slice(self.idx_q)
+        self.index_v = _as_slice(self.idx_v)
         self._model_names = tuple(model.names)
 
     @classmethod
@@ -85,6 +90,13 @@ class JointSubset:
 
     def __repr__(self) -> str:
         return f"JointSubset({list(self.names)})"
+
+
+def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as an equivalent slice when they are consecutive and increasing, else unchanged."""
+    if len(indices) and bool(np.all(np.diff(indices) == 1)):
+        return slice(int(indices[0]), int(indices[-1]) + 1)
+    return indices
 
 
 def as_subset(model: pin.Model, joints: JointSubset | Sequence[str] | str | None, field: str) -> JointSubset | None:
