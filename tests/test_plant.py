@@ -4,6 +4,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from wbc_twmm import RobotParams, load_robot
@@ -208,3 +209,45 @@ def test_bad_plant_and_terrain_inputs():
         Terrain([(0.0, 1.0, 0.0)])
     with pytest.raises(ValueError, match="length"):
         Terrain([(0.0, -1.0, 0.005)])
+
+
+def test_truth_rows_record_the_state_they_were_written_at():
+    """Rows written during a run give back each moment's state, springs and contact (the log's ground truth)."""
+    robot = load_robot()
+    plant = Plant(robot, terrain=rough_floor())
+    plant.reset(x=0.55, forward_speed=0.3)
+    command = Command(np.array([0.5, -0.4, 0.2]), 0.3)
+    rows, snapshots = np.zeros((2, plant.truth_row_size)), []
+    for k in range(2):
+        for _ in range(150):
+            plant.step(command)
+        plant.write_truth_row(rows[k])
+        snapshots.append(
+            (
+                plant.t,
+                plant.q.copy(),
+                plant.v.copy(),
+                plant.motor_angle.copy(),
+                plant.motor_velocity.copy(),
+                plant.contact,
+            )
+        )
+    truth = plant.truth_from_rows(rows)
+    arm = robot.v_arm
+    stiffness = np.array([a.stiffness for a in robot.params.arm])
+    damping = np.array([a.damping for a in robot.params.arm])
+    for k, (t, q, v, theta_m, rate_m, contact) in enumerate(snapshots):
+        assert truth["t"][k] == t
+        np.testing.assert_array_equal(truth["q"][k], q)
+        np.testing.assert_array_equal(truth["motor_velocities"][k], rate_m)
+        spring = stiffness * (theta_m - q[arm]) + damping * (rate_m - v[arm])
+        np.testing.assert_allclose(truth["spring_torque"][k], spring, rtol=1e-12)
+        bias = pin.rnea(robot.model, robot.model.createData(), q, v, np.zeros(robot.model.nv))[arm]
+        np.testing.assert_allclose(truth["reaction_torque"][k], spring - bias, rtol=1e-10, atol=1e-12)
+        np.testing.assert_array_equal(truth["contact_force"][k], [contact.force_x, contact.force_z])
+        assert truth["in_contact"][k] == (contact.penetration > 0.0)
+    np.testing.assert_allclose(truth["arm_currents"][1], [0.5, -0.4, 0.2])
+    data, body = robot.model.createData(), robot.model.getJointId("body")
+    pin.centerOfMass(robot.model, data, snapshots[1][1], True)
+    cog = data.oMi[body].act(data.com[body]) - data.oMi[body].translation  # body + arm about the axle
+    np.testing.assert_allclose(truth["cog"][1], cog[[0, 2]], atol=1e-12)

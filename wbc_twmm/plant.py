@@ -200,6 +200,7 @@ class Plant:
         j = robot.joints
         self._ix, self._iz = j["base_x"].idx_v, j["base_z"].idx_v
         self._iw, self._ib = j["wheel"].idx_v, j["body"].idx_v
+        self._qw, self._qb = j["wheel"].idx_q, j["body"].idx_q
         self._arm = robot.v_arm
         nv = robot.model.nv
         self._nv = nv
@@ -390,8 +391,8 @@ class Plant:
     def measure(self) -> Measurement:
         """What the sensors give now: encoders, inclinometer, gyro, currents (nothing else)."""
         s, rng = self.sensors, self._rng
-        theta0, rate0 = self.q[self.robot.q_body_arm[0]], self.v[self._ib]
-        wheel_rel = self.q[self.robot.joints["wheel"].idx_q] - theta0
+        theta0, rate0 = float(self.q[self._qb]), float(self.v[self._ib])
+        wheel_rel = float(self.q[self._qw]) - theta0
         body_angle = theta0 + s.body_angle_bias
         body_rate = rate0 + s.body_rate_bias
         arm_currents = self._arm_current.copy()
@@ -403,10 +404,11 @@ class Plant:
         if s.current_noise:
             arm_currents += s.current_noise * rng.standard_normal(3)
             wheel_current += s.current_noise * rng.standard_normal()
+        wheel_step = s.wheel_encoder_resolution
         return Measurement(
             t=self.t,
             motor_angles=_quantise(self.motor_angle, s.motor_encoder_resolution),
-            wheel_angle=float(_quantise(np.array([wheel_rel]), s.wheel_encoder_resolution)[0]),
+            wheel_angle=round(wheel_rel / wheel_step) * wheel_step if wheel_step else wheel_rel,
             body_angle=float(body_angle),
             body_rate=float(body_rate),
             arm_currents=arm_currents,
@@ -414,34 +416,71 @@ class Plant:
         )
 
     # -- ground truth ----------------------------------------------------------------------------------------
+    @property
+    def truth_row_size(self) -> int:
+        """Length of a :meth:`write_truth_row` row."""
+        return self._state.size + 8  # the state without its trailing 1, then 3 + 6 entries
+
+    def write_truth_row(self, out: np.ndarray) -> None:
+        """Copy the simulator's raw state into ``out`` (shape (truth_row_size,)), cheaply, e.g. once per tick.
+
+        Layout: [q, θm, v, θ̇m, arm currents (3), wheel current, F_x, F_z, slip, penetration, t]. Turn rows into
+        ground-truth quantities with :meth:`truth_from_rows`.
+        """
+        n = self._state.size - 1
+        out[:n] = self._state[:n]
+        out[n : n + 3] = self._arm_current
+        c = self.contact
+        out[n + 3 :] = (self._wheel_current, c.force_x, c.force_z, c.slip, c.penetration, self.t)
+
+    def truth_from_rows(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Ground truth of :meth:`write_truth_row` rows, each field of :class:`GroundTruth` as an array over rows.
+
+        Args:
+            rows: shape (N, truth_row_size).
+
+        Returns:
+            ``{field: array}`` with a leading dimension N (scalar fields as shape (N,)).
+        """
+        rows = np.atleast_2d(rows)
+        robot, nv = self.robot, self._nv
+        n = nv + 3
+        q, motor_angles = rows[:, :nv], rows[:, nv:n]
+        v, motor_velocities = rows[:, n : n + nv], rows[:, n + nv : 2 * n]
+        extra = rows[:, 2 * n :]
+        q_body_arm, arm = q[:, robot.q_body_arm], self._arm
+        spring = self._stiffness * (motor_angles - q[:, arm]) + self._damping * (motor_velocities - v[:, arm])
+        model, data = self._model, self._data
+        bias = np.array([pin.nonLinearEffects(model, data, qk, vk)[arm] for qk, vk in zip(q, v, strict=True)])
+        return {
+            "t": extra[:, 8].copy(),
+            "q": q.copy(),
+            "v": v.copy(),
+            "q_body_arm": q_body_arm,
+            "v_body_arm": v[:, robot.v_body_arm],
+            "motor_angles": motor_angles.copy(),
+            "motor_velocities": motor_velocities.copy(),
+            "wheel_angle": q[:, robot.joints["wheel"].idx_q].copy(),
+            "x_axle": np.column_stack([q[:, self._ix], self._radius + q[:, self._iz]]),
+            "cog": np.array([robot.cog(qk) for qk in q_body_arm]).reshape(len(rows), 2),
+            "spring_torque": spring,
+            "reaction_torque": spring - bias,
+            "contact_force": extra[:, 4:6].copy(),
+            "slip_velocity": extra[:, 6].copy(),
+            "in_contact": extra[:, 7] > 0.0,
+            "arm_currents": extra[:, :3].copy(),
+            "wheel_current": extra[:, 3].copy(),
+        }
+
     def truth(self) -> GroundTruth:
         """The simulator's state (logging and tests only)."""
-        robot = self.robot
-        q_ba = self.q[robot.q_body_arm].copy()
-        arm = self._arm
-        spring = self._stiffness * (self.motor_angle - self.q[arm]) + self._damping * (
-            self.motor_velocity - self.v[arm]
-        )
-        bias = pin.nonLinearEffects(self._model, self._data, self.q, self.v)
-        return GroundTruth(
-            t=self.t,
-            q=self.q.copy(),
-            v=self.v.copy(),
-            q_body_arm=q_ba,
-            v_body_arm=self.v[robot.v_body_arm].copy(),
-            motor_angles=self.motor_angle.copy(),
-            motor_velocities=self.motor_velocity.copy(),
-            wheel_angle=float(self.q[robot.joints["wheel"].idx_q]),
-            x_axle=np.array([self.q[self._ix], self._radius + self.q[self._iz]]),
-            cog=robot.cog(q_ba),
-            spring_torque=spring,
-            reaction_torque=spring - bias[arm],
-            contact_force=np.array([self.contact.force_x, self.contact.force_z]),
-            slip_velocity=self.contact.slip,
-            in_contact=self.contact.penetration > 0.0,
-            arm_currents=self._arm_current.copy(),
-            wheel_current=self._wheel_current,
-        )
+        row = np.empty(self.truth_row_size)
+        self.write_truth_row(row)
+        fields = {k: v[0] for k, v in self.truth_from_rows(row).items()}
+        for name in ("t", "wheel_angle", "slip_velocity", "wheel_current"):
+            fields[name] = float(fields[name])
+        fields["in_contact"] = bool(fields["in_contact"])
+        return GroundTruth(**fields)
 
     def energy(self) -> dict[str, float]:
         """Mechanical energy by part [J]: link kinetic, motor kinetic, gravity, joint springs, contact springs."""

@@ -42,51 +42,58 @@ _LOG_KEYS = (
 )
 
 
-class _Recorder:
-    """Preallocated log rows (one per control tick)."""
+_TRUTH_KEYS = {  # log key: field of Plant.truth_from_rows (and a column selection)
+    "t": ("t", None),
+    "cog": ("cog", None),
+    "theta_body": ("q_body_arm", 0),
+    "body_rate": ("v_body_arm", 0),
+    "q_link": ("q_body_arm", slice(1, None)),
+    "q_motor": ("motor_angles", None),
+    "x_wheel": ("x_axle", 0),
+    "tau_reac_true": ("reaction_torque", None),
+    "spring_torque": ("spring_torque", None),
+    "contact_force": ("contact_force", None),
+    "slip": ("slip_velocity", None),
+    "q": ("q", None),
+}
 
-    def __init__(self, rows: int, nq: int) -> None:
-        shapes = {
-            "cog": 2,
-            "cog_cmd": 2,
-            "cog_measured": 2,
-            "q_link": 3,
-            "q_motor": 3,
-            "tau_reac_est": 3,
-            "tau_reac_true": 3,
-            "spring_torque": 3,
-            "contact_force": 2,
-            "command": 4,
-            "q": nq,
-        }
-        self.arrays = {k: np.zeros((rows, shapes[k])) if k in shapes else np.zeros(rows) for k in _LOG_KEYS}
+
+class _Recorder:
+    """Preallocated log rows (one per control tick): the plant's raw state now, its ground truth after the run.
+
+    Per tick only copies are made (the plant's :meth:`~wbc_twmm.plant.Plant.write_truth_row` and the controller's
+    estimates); :meth:`trimmed` turns the raw rows into the truth arrays with the plant's own model, so that a tick
+    costs no kinematics.
+    """
+
+    def __init__(self, rows: int, plant: Plant) -> None:
+        self._plant = plant
+        self.raw = np.zeros((rows, plant.truth_row_size))
+        widths = {"cog_cmd": 2, "cog_measured": 2, "tau_reac_est": 3, "command": 4}
+        keys = ("cog_cmd", "cog_measured", "x_wheel_cmd", "x_wheel_measured", "tau_reac_est", "command")
+        self.arrays = {k: np.zeros((rows, widths[k])) if k in widths else np.zeros(rows) for k in keys}
         self.count = 0
 
     def record(self, plant: Plant, controller: WholeBodyController, command: Command) -> None:
-        truth, state, a, i = plant.truth(), controller.last, self.arrays, self.count
-        a["t"][i] = truth.t
-        a["cog"][i] = truth.cog
+        state, a, i = controller.last, self.arrays, self.count
+        plant.write_truth_row(self.raw[i])
         a["cog_cmd"][i] = state.cog_command
         a["cog_measured"][i] = state.cog_measured
-        a["theta_body"][i] = truth.q_body_arm[0]
-        a["body_rate"][i] = truth.v_body_arm[0]
-        a["q_link"][i] = truth.q_body_arm[1:]
-        a["q_motor"][i] = truth.motor_angles
-        a["x_wheel"][i] = truth.x_axle[0]
         a["x_wheel_cmd"][i] = state.x_cmd
         a["x_wheel_measured"][i] = state.x_wheel
         a["tau_reac_est"][i] = state.tau_reac
-        a["tau_reac_true"][i] = truth.reaction_torque
-        a["spring_torque"][i] = truth.spring_torque
-        a["contact_force"][i] = truth.contact_force
-        a["slip"][i] = truth.slip_velocity
-        a["command"][i, :3] = command.arm_currents
-        a["command"][i, 3] = command.wheel_current
-        a["q"][i] = truth.q
+        row = a["command"][i]
+        row[:3] = command.arm_currents
+        row[3] = command.wheel_current
         self.count += 1
 
     def trimmed(self) -> dict[str, np.ndarray]:
-        return {k: v[: self.count].copy() for k, v in self.arrays.items()}
+        truth = self._plant.truth_from_rows(self.raw[: self.count])
+        arrays = {k: v[: self.count].copy() for k, v in self.arrays.items()}
+        for key, (field, columns) in _TRUTH_KEYS.items():
+            value = truth[field]
+            arrays[key] = value.copy() if columns is None else value[:, columns].copy()
+        return {k: arrays[k] for k in _LOG_KEYS}
 
 
 def simulate(
@@ -123,7 +130,7 @@ def simulate(
     if substeps < 1 or abs(substeps * plant.dt - period) > 1e-9 * period:
         raise ValueError(f"control period {period} s is not a whole number of physics steps of {plant.dt} s")
     ticks = int(round(duration / period))
-    recorder = _Recorder(ticks, plant.robot.model.nq)
+    recorder = _Recorder(ticks, plant)
     status, detail = "completed", ""
     bar = tqdm(total=ticks, desc=progress if isinstance(progress, str) else "simulating", disable=not progress)
     body = plant.robot.joints["body"].idx_q
