@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import statistics
 import sys
 import time
@@ -35,14 +36,23 @@ PANDA_ARM = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, 0.0])
 
 
+ROUNDS = 5
+"""Each figure is the best of this many round medians: the machine is a shared VM whose speed varies by ±20%."""
+
+
 def median_us(fn, states: list[tuple[np.ndarray, np.ndarray]], ticks: int) -> float:
-    times = []
-    for k in range(ticks):
-        q, v = states[k % len(states)]
-        t0 = time.perf_counter_ns()
-        fn(q, v)
-        times.append(time.perf_counter_ns() - t0)
-    return statistics.median(times[ticks // 10 :]) / 1e3  # drop the first tenth (first QP init, caches)
+    fn(*states[0])  # first QP init, caches
+    per_round = max(ticks // ROUNDS, 1)
+    best = math.inf
+    for _ in range(ROUNDS):
+        times = []
+        for k in range(per_round):
+            q, v = states[k % len(states)]
+            t0 = time.perf_counter_ns()
+            fn(q, v)
+            times.append(time.perf_counter_ns() - t0)
+        best = min(best, statistics.median(times))
+    return best / 1e3
 
 
 def twmm_case():
@@ -91,6 +101,55 @@ def time_stack(case, method: str, ticks: int, shortcut: bool = True) -> float:
         stack.solve(config)
 
     return median_us(tick, states, ticks)
+
+
+def fused_floor(case) -> tuple[float, float]:
+    """The two-wheel "paper" tick written out by hand for this one problem: the floor of numpy + Pinocchio calls.
+
+    The same computation as ``Configuration.update`` + ``TaskStack.solve`` with method "paper" (W = I), with every
+    generic step removed: no task objects, no checks beyond the NaN test, no status. Returns (median µs, largest
+    |q̈_fused − q̈_library| over the trajectory [rad/s²]), so the figure is of a real computation of the same q̈.
+    """
+    model, joints, (cog, rrc), states = case
+    data = model.createData()
+    q_buf, v_buf = np.zeros(model.nq), np.zeros(model.nv)
+    body = model.getJointId("body")
+    rows_q = np.array([model.idx_qs[model.getJointId(n)] for n in (*rrc.acting_joints.names, "body")])
+    rows_v = np.array([model.idx_vs[model.getJointId(n)] for n in (*rrc.acting_joints.names, "body")])
+    stack_v = np.array([model.idx_vs[model.getJointId(n)] for n in joints])
+    to_stack = np.argsort([list(stack_v).index(i) for i in rows_v])
+    cols = slice(int(stack_v[0]), int(stack_v[-1]) + 1)
+    (x_cmd, v_cmd, _), (q_cmd, qd_cmd) = cog.target, rrc._target
+    kp, kd, kpn, kvn, kr, tau = cog.kp, cog.kd, rrc.kp, rrc.kd, rrc.kr, rrc._tau
+    views = []
+    frame = pin.LOCAL_WORLD_ALIGNED
+
+    def tick(q, v):
+        if q.shape != q_buf.shape or not math.isfinite(q.dot(q) + v.dot(v)):
+            raise ValueError("bad state")
+        q_buf[:] = q
+        v_buf[:] = v
+        jac = pin.jacobianSubtreeCenterOfMass(model, data, q_buf, body)
+        if not views:
+            views.extend((data.com[body], data.oMi[body].translation))
+        jac = (jac - pin.getJointJacobian(model, data, body, frame)[:3])[0::2]
+        acc = kp * (x_cmd - (views[0] - views[1])[0::2]) + kd * (v_cmd - jac.dot(v_buf))
+        phi = (kpn * (q_cmd - q_buf[rows_q]) + kvn * (qd_cmd - v_buf[rows_v]) - kr * tau).take(to_stack)
+        A = jac[:, cols]
+        (a, b), (_, c) = A.dot(A.T).tolist()
+        det = a * c - b * b
+        t0, t1 = acc.tolist()
+        qdd = np.zeros(model.nv)
+        qdd[cols] = np.dot(((c * t0 - b * t1) / det, (a * t1 - b * t0) / det), A) + phi
+        return qdd
+
+    config = Configuration(model)
+    stack = TaskStack(model, [cog, rrc], method="paper", joints=joints)
+    gap = 0.0
+    for q, v in states:
+        config.update(q, v)
+        gap = max(gap, float(np.abs(tick(q, v) - stack.solve(config).qdd).max()))
+    return median_us(tick, states, 5000), gap
 
 
 def shortcut_gap(case) -> float:
@@ -155,6 +214,11 @@ def main() -> None:
     for name, case in cases.items():
         us = time_stack(case, "qp", args.ticks, shortcut=False)
         print(f"  {name:<24}{us:>9.1f} µs, max |shortcut − solver| = {shortcut_gap(case):.1e} rad/s²")
+    floor_us, floor_gap = fused_floor(cases["two-wheel (COG + RRC)"])
+    print(
+        f"hand-fused two-wheel paper tick (numpy + Pinocchio floor, not a library path): {floor_us:.1f} µs,"
+        f" max |fused − library| = {floor_gap:.1e} rad/s²"
+    )
     pink_us, label = time_pink(args.ticks)
     if pink_us is None:
         print(label)
