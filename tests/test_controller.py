@@ -127,6 +127,18 @@ def test_rough_floor_stays_up_and_arrives_with_rrc(runs, plant):
     assert abs(m["distance"] - 3.8) < 0.02
 
 
+def test_odometry_uses_the_loaded_rolling_radius():
+    """After a 3.8 m drive on a flat floor the wheel odometry agrees with the true axle position.
+
+    The plant's wheel rolls at R − M·g/k (its contact sags under the weight); odometry with R alone would be 0.6%
+    long, 2.2 cm over the drive.
+    """
+    a = rough_floor(plates=flat_floor(), duration=10.0).arrays
+    assert np.abs(a["x_wheel_measured"] - a["x_wheel"]).max() < 2e-3
+    with_r = a["x_wheel_measured"][-1] * NOMINAL.params.wheel_radius / NOMINAL.rolling_radius  # odometry with R
+    assert with_r - a["x_wheel"][-1] > 0.01
+
+
 @pytest.mark.parametrize("plant", PLANTS)
 def test_baseline_stays_up(runs, plant):
     m = metrics(runs(plant, False))
@@ -139,11 +151,7 @@ def _arrival(m):
 
 @pytest.mark.parametrize(
     "plant",
-    [
-        "nominal",
-        _xfail("heavier", "measured: with RRC the heavier robot arrives 0.13 s later (13.98 s vs 13.85 s)"),
-        "longer",
-    ],
+    PLANTS,
 )
 def test_rrc_wheel_response_is_not_slower(runs, plant):
     assert _arrival(metrics(runs(plant, True))) <= _arrival(metrics(runs(plant, False)))

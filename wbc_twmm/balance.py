@@ -132,7 +132,8 @@ class WheelStabiliser:
 
     Args:
         gains: K_pd, K_vd, K_px, K_vx, K_ix, K_p, K_v and the period.
-        wheel_radius: R [m].
+        wheel_radius: the radius the wheel rolls at [m]: x = radius·θw (the controller gives the loaded rolling
+            radius, :attr:`~wbc_twmm.model.TwmmRobot.rolling_radius`).
         interaction: −c_a/c_w of :func:`interaction_coefficients` (zeros disable the interactive term).
         lean_angle: body angle per unit forward acceleration [rad per m/s²]: θ0cmd = lean_angle·ẍ_cmd. The paper
             commands θ0cmd = 0 (standing still, it is 0 here too); driving, the body leans the COG where the

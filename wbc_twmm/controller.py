@@ -14,7 +14,9 @@ One tick, every control period Ts (1 ms by default), from a :class:`~wbc_twmm.pl
    (eq 29's projection) or ``"qp"`` (eq 31 as a QP hierarchy, the stack's ``"qp-paper"``, with the motor
    current limits as acceleration bounds: with no bound active it is eq 31's solution). The passive joint's
    row of the solution is not realised: its acceleration is what the wheel makes of it;
-4. the wheel stabiliser (eq 38-47, :mod:`wbc_twmm.balance`) gives the wheel's acceleration reference;
+4. the wheel stabiliser (eq 38-47, :mod:`wbc_twmm.balance`) gives the wheel's acceleration reference; its
+   odometry is x = r·θw with the loaded rolling radius r = R − M·g/k of the nominal model (with R, the 0.6%
+   odometry error leaves the robot 2.2 cm short of a 3.8 m drive, see ``docs/controller.md``);
 5. acceleration control: current = (Mn·q̈ref + τ̂dis)/Ktn per motor, saturated at the current limit.
 
 ``rrc=False`` is the paper's baseline: the same controller with K_r = 0.
@@ -136,7 +138,7 @@ class WholeBodyController:
         self._wheel_inertia = wheel_motor_inertia(robot, nominal) if wheel_inertia is None else wheel_inertia
         self._wheel_kt = p.wheel_motor.torque_constant
         self._wheel_limit = p.wheel_motor.current_limit
-        self._radius = p.wheel_radius
+        self._radius = robot.rolling_radius  # odometry x = r·θw at the loaded rolling radius (model.py)
         self._arm_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=3)
         self._wheel_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=1)  # the motor's own encoder
         self._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
@@ -144,7 +146,7 @@ class WholeBodyController:
         self._wheel_dob = DisturbanceObserver(self._wheel_inertia, self._wheel_kt, g.dob_cutoff, ts)
         self._lean = cog_lean_per_acceleration(robot, nominal)
         self._wheel = WheelStabiliser(
-            g, p.wheel_radius, interaction_coefficients(robot, nominal), self._lean / self.cog_command[1]
+            g, self._radius, interaction_coefficients(robot, nominal), self._lean / self.cog_command[1]
         )
         model = robot.model
         self._config = Configuration(model)

@@ -185,9 +185,25 @@ class TwmmRobot:
         self.v_arm = self.v_body_arm[1:]
         self.body_mass_lever = model.inertias[self.body_id].lever.copy()
         self.upper_mass = float(sum(model.inertias[self.joints[n].joint_id].mass for n in BODY_ARM_JOINTS))
+        self.total_mass = float(sum(model.inertias[i].mass for i in range(1, model.njoints)))
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
         self._zero = np.zeros(model.nv)
+
+    @property
+    def static_sag(self) -> float:
+        """How far the wheel sinks into the compliant floor under the robot's weight, M·g/k [m]."""
+        return self.total_mass * self.params.gravity / self.params.contact.stiffness
+
+    @property
+    def rolling_radius(self) -> float:
+        """R − M·g/k [m]: the axle's height above the contact under the static load.
+
+        The contact point sits this far below the axle, so rolling without slip advances the axle by
+        rolling_radius·Δθw, not R·Δθw: 0.6% less for the default robot, 2.2 cm over the 3.8 m drive. Odometry
+        that uses R carries that error; the controller's uses this radius (a robot's odometry is calibrated so).
+        """
+        return self.params.wheel_radius - self.static_sag
 
     # -- configuration helpers -------------------------------------------------------------------------------
     def configuration(self, q_body_arm: np.ndarray, x: float = 0.0, z: float = 0.0, wheel: float = 0.0) -> np.ndarray:
