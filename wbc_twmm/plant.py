@@ -193,6 +193,7 @@ class Plant:
         p = robot.params
         self._model = robot.model
         self._data = robot.model.createData()
+        self._truth_data = robot.model.createData()  # for ground truth, apart from the dynamics' workspace
         self._fext = pin.StdVec_Force()
         for _ in range(robot.model.njoints):
             self._fext.append(pin.Force.Zero())
@@ -256,8 +257,7 @@ class Plant:
         robot, p = self.robot, self.robot.params
         if q_body_arm is None:
             q_body_arm = np.array([0.0, *p.nominal_arm_pose])
-        weight = sum(self._model.inertias[i].mass for i in range(1, self._model.njoints)) * p.gravity
-        sag = weight / self._k_contact
+        sag = robot.static_sag
         self._state[:] = 0.0
         self._state[-1] = 1.0
         self.q[:] = robot.configuration(np.asarray(q_body_arm, dtype=float), x=x, z=self.terrain.height(x) - sag)
@@ -450,8 +450,13 @@ class Plant:
         extra = rows[:, 2 * n :]
         q_body_arm, arm = q[:, robot.q_body_arm], self._arm
         spring = self._stiffness * (motor_angles - q[:, arm]) + self._damping * (motor_velocities - v[:, arm])
-        model, data = self._model, self._data
-        bias = np.array([pin.nonLinearEffects(model, data, qk, vk)[arm] for qk, vk in zip(q, v, strict=True)])
+        model, data, body = self._model, self._truth_data, robot.body_id
+        rotation, subtree_com = data.oMi[body].rotation, data.com[body]  # views into data, refreshed by each call
+        cog, bias = np.empty((len(rows), 3)), np.empty((len(rows), 3))
+        for k, (qk, vk) in enumerate(zip(q, v, strict=True)):
+            pin.centerOfMass(model, data, qk, True)
+            cog[k] = rotation.dot(subtree_com)  # body + arm about the axle (the body joint's origin), world axes
+            bias[k] = pin.nonLinearEffects(model, data, qk, vk)[arm]
         return {
             "t": extra[:, 8].copy(),
             "q": q.copy(),
@@ -462,7 +467,7 @@ class Plant:
             "motor_velocities": motor_velocities.copy(),
             "wheel_angle": q[:, robot.joints["wheel"].idx_q].copy(),
             "x_axle": np.column_stack([q[:, self._ix], self._radius + q[:, self._iz]]),
-            "cog": np.array([robot.cog(qk) for qk in q_body_arm]).reshape(len(rows), 2),
+            "cog": cog[:, ::2].copy(),
             "spring_torque": spring,
             "reaction_torque": spring - bias,
             "contact_force": extra[:, 4:6].copy(),
