@@ -178,6 +178,7 @@ class WholeBodyController:
         self._cog_x, self._cog_z = self.cog_command.tolist()
         self._cog_target = self.cog_command
         self._cog_drive_terms: tuple[float, float] | None = None  # (ẍ_cmd, x⃛_cmd) of the COG task's target
+        self._tau_int_calibration = [0.0, 0.0, 0.0]  # static τint error found at the first tick (see _start)
         self._started = False
         self.last: ControllerState | None = None
 
@@ -252,15 +253,23 @@ class WholeBodyController:
         q, v = self._q, self._v
         q[self._q_cols] = (theta0, *angles)
         v[self._v_cols] = (rate0, *motor_rate)
-        tau_int = pin.nonLinearEffects(self._model, self._nle_data, q, v)[self._v_arm].tolist()
+        nle = pin.nonLinearEffects(self._model, self._nle_data, q, v)[self._v_arm].tolist()
+        tau_int = [t + c for t, c in zip(nle, self._tau_int_calibration, strict=True)]
         q[self._q_arm] = [a - t / k for a, t, k in zip(angles, tau_int, self._stiffness_floats, strict=True)]
         return tau_int
 
     def _start(self, m: Measurement, tau_int: list[float]) -> None:
-        """First tick: start the observers as if the robot had been at rest with the measured currents."""
+        """First tick: calibrate τint's static error and start the observers at rest with the measured currents.
+
+        The robot is switched on at rest, so the motors' holding torques Ktn·I are the links' true static load
+        there, and the true reaction torque (eq 24) is zero. Their difference from the nominal model's τint (a
+        mass or length error, or the deflection estimate's) is kept as a constant correction of τint from now on:
+        the RTOB reads zero at rest, and the links' deflection estimate carries the true static load.
+        """
         held = self._arm_kt * m.arm_currents
+        self._tau_int_calibration = (held - tau_int).tolist()
         self._arm_dob.reset(0.0, held)
-        self._rtob.reset(0.0, held - tau_int)
+        self._rtob.reset(0.0, 0.0)
         self._wheel_dob.reset(0.0, self._wheel_kt * m.wheel_current)
         self.reset_wheel_command(m)
 
