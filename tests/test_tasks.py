@@ -127,6 +127,24 @@ def test_com_relative_to_another_joint_against_finite_differences(panda):
     np.testing.assert_allclose(alone.position, data.oMi[j4].act(data.com[j4])[1:], atol=1e-12)
 
 
+def test_com_tasks_on_overlapping_subtrees_in_any_order(panda):
+    """Tasks on nested subtrees share one Configuration; each Pinocchio pass overwrites its own subtree's entries."""
+    rng = np.random.default_rng(4)
+    q = np.clip(rng.standard_normal(panda.nq), panda.lowerPositionLimit, panda.upperPositionLimit)
+    data = panda.createData()
+    pin.centerOfMass(panda, data, q, True)
+    expected = {None: data.com[0].copy()}
+    for name in ("panda_joint2", "panda_joint5"):
+        jid = panda.getJointId(name)
+        expected[name] = data.oMi[jid].act(data.com[jid])
+    config = Configuration(panda, q, rng.standard_normal(panda.nv))
+    for subtree in ("panda_joint5", "panda_joint2", None, "panda_joint2", "panda_joint5", None):
+        task = CoMTask(panda, subtree=subtree)
+        task.set_target(np.zeros(3))
+        task.update(config)
+        np.testing.assert_allclose(task.position, expected[subtree], atol=1e-12)
+
+
 def test_drift_is_that_of_the_tasks_state_or_refused(robot):
     """The COG drift is formed on first read; after the configuration moved on it is refused, not mixed up."""
     q, v = twmm_state(robot, [0.1, 0.5, -0.7, 0.3], [0.4, -0.8, 1.1, 0.6])

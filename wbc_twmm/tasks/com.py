@@ -75,7 +75,7 @@ class CoMTask(Task):
         self._zero.flags.writeable = False  # shared by the targets that omit ẋ_cmd or ẍ_cmd
         self._feedforward = False  # whether the target has an ẍ_cmd to add (zero: the sum is the same without it)
         self._bound: Configuration | None = None
-        self._views: tuple[np.ndarray, ...] = ()
+        self._origin_translation: np.ndarray | None = None
         self._state: tuple[Configuration | None, int] = (None, 0)  # the configuration and generation last read
         self._drift: np.ndarray | None = None
 
@@ -102,12 +102,8 @@ class CoMTask(Task):
         return self._target
 
     def _bind(self, configuration: Configuration) -> None:
-        """Keep views of the configuration's per-tick arrays (they alias Pinocchio's Data, valid for its lifetime)."""
-        origin = self.origin_id
-        self._views = (
-            configuration.com_position(self.root_id),
-            None if origin is None else configuration.joint_translation(origin),
-        )
+        """Keep a view of the origin's translation (it aliases the configuration's Data, valid for its lifetime)."""
+        self._origin_translation = None if self.origin_id is None else configuration.joint_translation(self.origin_id)
         self._bound = configuration
 
     def update(self, configuration: Configuration) -> None:
@@ -119,14 +115,13 @@ class CoMTask(Task):
         if target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         root, origin = self.root_id, self.origin_id
-        jac = configuration.com_jacobian(root)
+        com, jac = configuration.com_kinematics(root)
         if configuration is not self._bound:
             self._bind(configuration)
-        com, origin_trans = self._views
         if origin is None:
             pos = com.copy()
         else:
-            pos = com - origin_trans
+            pos = com - self._origin_translation
             jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
         rows = self._rows
         self.jacobian = jac = jac[rows]

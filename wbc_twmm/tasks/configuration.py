@@ -21,7 +21,7 @@ class Configuration:
     :meth:`update` only stores the state. The kinematics run the first time a task asks for them in a tick, and
     only as far as asked (Pinocchio's ``Data`` objects are kept, never rebuilt):
 
-    - :meth:`com_jacobian` runs ``pin.jacobianSubtreeCenterOfMass`` (or ``pin.jacobianCenterOfMass`` for the
+    - :meth:`com_kinematics` runs ``pin.jacobianSubtreeCenterOfMass`` (or ``pin.jacobianCenterOfMass`` for the
       whole robot): joint placements, the subtree's centre of mass and its Jacobian, and the Jacobians of the
       joints supporting the subtree root;
     - :meth:`com_drift` and :meth:`joint_drift` run ``pin.centerOfMass(q, v, 0)`` once: accelerations at q̈ = 0,
@@ -45,8 +45,7 @@ class Configuration:
         self.q = pin.neutral(model)
         self.v = np.zeros(model.nv)
         self._zero = np.zeros(model.nv)
-        self._com_jac: dict[int, np.ndarray] = {}
-        self._com_views: dict[int, np.ndarray] = {}
+        self._com: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # this tick's (position, Jacobian) per root
         self._translation_views: dict[int, np.ndarray] = {}
         self._drift_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.generation = 0
@@ -97,45 +96,41 @@ class Configuration:
 
     def _invalidate(self) -> None:
         self.generation += 1
-        if self._com_jac:
-            self._com_jac.clear()
+        if self._com:
+            self._com.clear()
         self._joint_jac_ready = False
         self._last_root = None
         self._drift_ready = False
 
     # -- position level (one Jacobian pass) ----------------------------------------------------------------------
-    def com_jacobian(self, root_joint_id: int) -> np.ndarray:
-        """Jacobian of the subtree centre of mass in the world frame, shape (3, nv) [m/rad or m/m].
+    def com_kinematics(self, root_joint_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """Subtree centre of mass and its Jacobian in the world frame, computed at most once per tick.
 
         Args:
             root_joint_id: the subtree's root joint (0: the whole robot).
+
+        Returns:
+            (position [m], shape (3,); Jacobian [m/rad or m/m], shape (3, nv)): this tick's arrays, shared by
+            every caller (read them, do not modify them).
         """
-        jac = self._com_jac.get(root_joint_id)
-        if jac is None:
+        cached = self._com.get(root_joint_id)
+        if cached is None:
             m, d = self.model, self._data_jac
             if root_joint_id == 0:
                 jac = pin.jacobianCenterOfMass(m, d, self.q, False)
             else:
                 jac = pin.jacobianSubtreeCenterOfMass(m, d, self.q, root_joint_id)
-            self._com_jac[root_joint_id] = jac
+            # Both leave the subtree's centre of mass in data.com[root], in the world frame; copied, since another
+            # root's pass overwrites the entries of its own subtree.
+            cached = self._com[root_joint_id] = (d.com[root_joint_id].copy(), jac)
             self._last_root = root_joint_id
-        return jac
-
-    def com_position(self, root_joint_id: int) -> np.ndarray:
-        """Subtree centre of mass in the world frame [m], shape (3,): a view, valid until the next update.
-
-        Both Pinocchio functions of :meth:`com_jacobian` leave it in ``data.com[root]`` in the world frame.
-        """
-        self.com_jacobian(root_joint_id)
-        view = self._com_views.get(root_joint_id)
-        if view is None:
-            view = self._com_views[root_joint_id] = self._data_jac.com[root_joint_id]
-        return view
+        return cached
 
     def joint_translation(self, joint_id: int) -> np.ndarray:
         """Origin of a joint's frame in the world frame [m], shape (3,): a view, valid until the next update.
 
-        Call it after :meth:`com_jacobian` or :meth:`joint_jacobian` of this tick (they place every joint).
+        Valid after :meth:`com_kinematics` or :meth:`joint_jacobian` of this tick (each places every joint); the
+        joints are placed here otherwise.
         """
         if self._last_root is None and not self._joint_jac_ready:
             self._joint_jacobians()
@@ -149,7 +144,7 @@ class Configuration:
 
         Args:
             joint_id: the joint.
-            supported_root: a subtree root that ``joint_id`` supports; if the last :meth:`com_jacobian` computed
+            supported_root: a subtree root that ``joint_id`` supports; if the last :meth:`com_kinematics` computed
                 was that subtree's, the joint's Jacobian is already there and is not recomputed.
         """
         if not (self._joint_jac_ready or (supported_root is not None and supported_root == self._last_root)):
