@@ -44,6 +44,7 @@ from .params import ARM_JOINTS
 from .plant import Command, Measurement
 from .stack import Status, TaskStack
 from .tasks import CoMTask, Configuration, JointLimits, ResonanceRatioTask
+from .tasks.joints import as_slice
 
 METHODS = ("paper", "nullspace", "qp")
 """Stack methods the controller offers."""
@@ -169,8 +170,8 @@ class WholeBodyController:
         )
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
-        self._q_cols, self._v_cols = _as_slice(robot.q_body_arm), _as_slice(robot.v_body_arm)
-        self._q_arm, self._v_arm = _as_slice(robot.q_body_arm[1:]), _as_slice(robot.v_arm)
+        self._q_cols, self._v_cols = as_slice(robot.q_body_arm), as_slice(robot.v_body_arm)
+        self._q_arm, self._v_arm = as_slice(robot.q_body_arm[1:]), as_slice(robot.v_arm)
         self._model, self._nle_data = model, model.createData()
         # Per-tick constants as Python floats: the tick's arithmetic on 1-4 numbers runs faster on floats.
         self._arm_floats = tuple((a.rotor_inertia, a.torque_constant, a.current_limit) for a in p.arm)
@@ -302,12 +303,6 @@ class WholeBodyController:
 
     def _observers(self) -> tuple:
         return (self._arm_rate, self._wheel_rate, self._arm_dob, self._rtob, self._wheel_dob)
-
-
-def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
-    """Consecutive indices as a slice (cheaper to index with than the index array), other indices as they are."""
-    first, last = int(indices[0]), int(indices[-1])
-    return slice(first, last + 1) if np.array_equal(indices, np.arange(first, last + 1)) else indices
 
 
 def _sensor_floats(m: Measurement) -> tuple[list[float], list[float]]:

@@ -404,11 +404,10 @@ class Plant:
         if s.current_noise:
             arm_currents += s.current_noise * rng.standard_normal(3)
             wheel_current += s.current_noise * rng.standard_normal()
-        wheel_step = s.wheel_encoder_resolution
         return Measurement(
             t=self.t,
             motor_angles=_quantise(self.motor_angle, s.motor_encoder_resolution),
-            wheel_angle=round(wheel_rel / wheel_step) * wheel_step if wheel_step else wheel_rel,
+            wheel_angle=float(_quantise(wheel_rel, s.wheel_encoder_resolution)),
             body_angle=float(body_angle),
             body_rate=float(body_rate),
             arm_currents=arm_currents,
@@ -465,7 +464,7 @@ class Plant:
             "v_body_arm": v[:, robot.v_body_arm],
             "motor_angles": motor_angles.copy(),
             "motor_velocities": motor_velocities.copy(),
-            "wheel_angle": q[:, robot.joints["wheel"].idx_q].copy(),
+            "wheel_angle": q[:, self._qw].copy(),
             "x_axle": np.column_stack([q[:, self._ix], self._radius + q[:, self._iz]]),
             "cog": cog[:, ::2].copy(),
             "spring_torque": spring,
@@ -504,7 +503,8 @@ class Plant:
         }
 
 
-def _quantise(values: np.ndarray, resolution: float) -> np.ndarray:
+def _quantise(values: np.ndarray | float, resolution: float) -> np.ndarray:
+    """The encoder reading of ``values``: the nearest step of ``resolution`` (0: unquantised), as a new array."""
     if resolution == 0.0:
-        return values.copy()
+        return np.array(values, dtype=float)
     return np.round(values / resolution) * resolution

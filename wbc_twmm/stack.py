@@ -301,9 +301,7 @@ class TaskStack:
         self._checked_model: int | None = id(model)
         self.last_solution: StackSolution | None = None
         self._generation = 0
-        idx = self.joints.idx_v
-        contiguous = bool(np.all(np.diff(idx) == 1))
-        self._cols: slice | np.ndarray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
+        self._cols = self.joints.index_v
         self._qp_shortcut = True  # return the analytic solution when it is the QP's optimum (see _qp_solve)
         self._fast = self._fast_plan()
 

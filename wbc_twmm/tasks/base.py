@@ -132,8 +132,7 @@ class JointSpaceTask(Task):
         super().__init__(model, subset.nv, name=name, **kwargs)
         self.joints = subset
         self.idx_v = subset.idx_v
-        self._idx_q = subset.index_q  # slices where contiguous: views are cheaper than gathers
-        self._index_v = subset.index_v
+        self._index_q, self._index_v = subset.index_q, subset.index_v  # slices where contiguous (views)
         self.jacobian[np.arange(subset.nv), subset.idx_v] = 1.0
 
     def _vector(self, field: str, value: object) -> np.ndarray:

@@ -76,7 +76,7 @@ class CoMTask(Task):
         self._feedforward = False  # whether the target has an ẍ_cmd to add (zero: the sum is the same without it)
         self._bound: Configuration | None = None
         self._origin_translation: np.ndarray | None = None
-        self._state: tuple[Configuration | None, int] = (None, 0)  # the configuration and generation last read
+        self._generation = 0  # the generation of ``_bound`` (the configuration last read) at the last update
         self._drift: np.ndarray | None = None
 
     def _joint_id(self, model: pin.Model, field: str, joint: str) -> int:
@@ -133,7 +133,7 @@ class CoMTask(Task):
         if self._feedforward:
             acceleration = target[2] + acceleration
         self.acceleration = acceleration + self.kd * error_rate
-        self._state = (configuration, configuration.generation)
+        self._generation = configuration.generation
         self._drift = None
 
     @property
@@ -144,10 +144,10 @@ class CoMTask(Task):
             StaleStateError: the configuration was updated since the task was.
         """
         if self._drift is None:
-            configuration, generation = self._state
+            configuration = self._bound
             if configuration is None:
                 return np.zeros(self.dim)
-            if configuration.generation != generation:
+            if configuration.generation != self._generation:
                 raise StaleStateError(f"{self.name}.drift: the configuration changed since the task's update")
             acc = configuration.com_drift(self.root_id)
             if self.origin_id is not None:

@@ -55,7 +55,7 @@ class PostureTask(JointSpaceTask):
         if self._target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         q_ref, v_ref, a_ff = self._target
-        self._error = q_ref - configuration.q[self._idx_q]
+        self._error = q_ref - configuration.q[self._index_q]
         self._error_rate = v_ref - configuration.v[self._index_v]
         self.acceleration = a_ff + self.kp * self._error + self.kd * self._error_rate
 
@@ -182,7 +182,9 @@ class ResonanceRatioTask(JointSpaceTask):
         if self._target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         q_cmd, v_cmd = self._target
-        self._errors = error, error_rate = q_cmd - configuration.q[self._idx_q], v_cmd - configuration.v[self._index_v]
+        error = q_cmd - configuration.q[self._index_q]
+        error_rate = v_cmd - configuration.v[self._index_v]
+        self._errors = (error, error_rate)
         self.acceleration = self.kp * error + self.kd * error_rate - self.kr * self._tau
 
     @property

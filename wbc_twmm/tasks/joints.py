@@ -47,8 +47,8 @@ class JointSubset:
         self.joint_ids: tuple[int, ...] = tuple(ids)
         self.idx_q = np.array(idx_q, dtype=np.intp)
         self.idx_v = np.array(idx_v, dtype=np.intp)
-        self.index_q = _as_slice(self.idx_q)
-        self.index_v = _as_slice(self.idx_v)
+        self.index_q = as_slice(self.idx_q)
+        self.index_v = as_slice(self.idx_v)
         self._model_names = tuple(model.names)
 
     @classmethod
@@ -92,8 +92,8 @@ class JointSubset:
         return f"JointSubset({list(self.names)})"
 
 
-def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
-    """``indices`` as an equivalent slice when they are consecutive and increasing, else unchanged."""
+def as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as an equal slice when consecutive and increasing (a view, cheaper than a gather), else as is."""
     if len(indices) and bool(np.all(np.diff(indices) == 1)):
         return slice(int(indices[0]), int(indices[-1]) + 1)
     return indices
