@@ -225,7 +225,11 @@ def save_reference(path: str, duration: float) -> None:
 
 
 def _worst(a, b) -> float:
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) if len(a) else 0.0
+    """Largest absolute difference; NaN when the layouts differ (e.g. a state added to the controller)."""
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape:
+        return float("nan")
+    return float(np.max(np.abs(a - b))) if a.size else 0.0
 
 
 def check_reference(path: str) -> None:
@@ -233,6 +237,7 @@ def check_reference(path: str) -> None:
     ref = np.load(path)
     print(f"current code vs {path}: largest differences over every tick")
     print(f"{'case':<24}{'commands [A]':>14}{'state fields':>14}{'state vector':>14}{'status':>8}  (ticks)")
+    print("(nan: the layout differs from the file's, e.g. the controller gained a state)")
     for case in _CASES:
         c = _controller(case)
         rows = ref[f"{case}/measurements"]

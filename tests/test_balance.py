@@ -1,5 +1,8 @@
 """The wheel stabiliser's model quantities against independent derivations, and the drive profile."""
 
+import math
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from test_dynamics_lagrange import _lagrangian_model
@@ -7,10 +10,12 @@ from test_dynamics_lagrange import _lagrangian_model
 from wbc_twmm import RobotParams, load_robot
 from wbc_twmm.balance import (
     DriveProfile,
+    WheelStabiliser,
     cog_lean_per_acceleration,
     interaction_coefficients,
     wheel_motor_inertia,
 )
+from wbc_twmm.gains import Gains
 from wbc_twmm.params import longer
 
 POSE = np.array([0.0, *RobotParams().nominal_arm_pose])
@@ -70,3 +75,32 @@ def test_drive_profile_is_consistent_and_ends_at_rest():
         assert j == pytest.approx((drive.sample(t + h)[2] - drive.sample(t - h)[2]) / (2 * h), rel=1e-5, abs=1e-9)
     with pytest.raises(ValueError, match="duration"):
         DriveProfile(duration=0.0)
+
+
+def _balance_terms(gains: Gains, body_rates: list[float]) -> np.ndarray:
+    """θ̈w* of eq 40 per tick (the increments of the integrated rate command over Ts) for a body-rate sequence."""
+    stabiliser = WheelStabiliser(gains, wheel_radius=0.2, interaction=np.zeros(3))
+    terms = []
+    for rate in body_rates:
+        before = stabiliser.rate_command
+        stabiliser.update(0.0, rate, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), [0.0, 0.0, 0.0])
+        terms.append((stabiliser.rate_command - before) / gains.period)
+    return np.array(terms)
+
+
+def test_high_frequency_body_damping_is_a_first_order_high_pass():
+    """K_vd + K_vd,hf·s/(s + ω_c): after a body-rate step the extra term is K_vd,hf·e^(−ω_c·t), nothing at DC."""
+    base = Gains(kpd=0.0, kvd=30.0)
+    extra = replace(base, kvd_hf=40.0, kvd_hf_corner=5.0)
+    step = [0.0] + [0.1] * 1500
+    difference = _balance_terms(extra, step) - _balance_terms(base, step)
+    assert difference[0] == 0.0
+    for k in (1, 100, 200, 600):
+        t = (k - 1) * base.period
+        assert difference[k] == pytest.approx(40.0 * 0.1 * math.exp(-5.0 * t), rel=1e-9)
+    assert abs(difference[-1]) < 1e-3 * 40.0 * 0.1
+    np.testing.assert_array_equal(_balance_terms(replace(base, kvd_hf_corner=9.0), step), _balance_terms(base, step))
+    with pytest.raises(ValueError, match="kvd_hf"):
+        Gains(kvd_hf=-1.0)
+    with pytest.raises(ValueError, match="kvd_hf_corner"):
+        Gains(kvd_hf_corner=0.0)

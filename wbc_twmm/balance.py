@@ -10,7 +10,10 @@ One tick of :class:`WheelStabiliser`:
 
 1. eq 40 with the gravity sign of eq 38 corrected (see ``docs/errata.md``), the drive feed-forward and feedback:
    θ̈w* = K_pd·(θ0 − θ0cmd) + K_vd·(θ̇0 − θ̇0cmd) + ẍ_cmd/R + (drive feedback) + θ̈w,int, where θ̈w,int cancels
-   the arm's reaction on the body (eq 40's last term, see :func:`interaction_coefficients`);
+   the arm's reaction on the body (eq 40's last term, see :func:`interaction_coefficients`). Optionally
+   (``Gains.kvd_hf`` > 0, not in the paper) K_vd acts as K_vd + K_vd,hf·s/(s + ω_c) on θ̇0 − θ̇0cmd: the body is
+   damped harder above ω_c, where plate edges shake it, while the slow drive loop keeps the damping it was
+   designed with (a larger K_vd alone slows and undamps the drive loop; ``docs/controller.md``);
 2. eq 43-44: θ̇w_cmd and θw_cmd integrate θ̈w*;
 3. eq 45-47 in wheel angles: θ̈w_ref = θ̈w* + K_p·(θw_cmd − θw) + K_v·(θ̇w_cmd − θ̇w). The feed-forward θ̈w* is
    not printed in eq 47; without it the wheel lags its own command by the PD's time constant.
@@ -146,24 +149,27 @@ class WheelStabiliser:
         self.interaction = np.asarray(interaction, dtype=float)
         self._interaction = self.interaction.tolist()  # the per-tick dot product runs on floats
         self._gains = (gains.kpd, gains.kvd, gains.kp, gains.kv, gains.period)  # read every tick (gains are frozen)
+        self._high_pass = (gains.kvd_hf, -math.expm1(-gains.kvd_hf_corner * gains.period))  # exact for a held input
         self.lean_angle = lean_angle
         self.angle_command = 0.0
         self.rate_command = 0.0
         self.position_error_integral = 0.0
+        self.body_rate_lowpass = 0.0  # low-pass of θ̇0 − θ̇0cmd at ω_c; the high-pass is its complement
 
     def reset(self, wheel_angle: float, wheel_rate: float = 0.0) -> None:
-        """Start the integrated command (eq 43) at the wheel's present state."""
+        """Start the integrated command (eq 43) at the wheel's present state, with the body at rest."""
         self.angle_command, self.rate_command = wheel_angle, wheel_rate
         self.position_error_integral = 0.0
+        self.body_rate_lowpass = 0.0
 
     def state_vector(self) -> np.ndarray:
-        """The integrated command (θw_cmd [rad], θ̇w_cmd [rad/s]) of eq 43 and ∫(x − x_cmd)dt [m·s]."""
-        return np.array([self.angle_command, self.rate_command, self.position_error_integral])
+        """θw_cmd [rad], θ̇w_cmd [rad/s] (eq 43), ∫(x − x_cmd)dt [m·s] and the body-rate low-pass [rad/s]."""
+        return np.array([self.angle_command, self.rate_command, self.position_error_integral, self.body_rate_lowpass])
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Restore a :meth:`state_vector`."""
         self.angle_command, self.rate_command = float(state[0]), float(state[1])
-        self.position_error_integral = float(state[2])
+        self.position_error_integral, self.body_rate_lowpass = float(state[2]), float(state[3])
 
     def drive_feedback(self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]) -> float:
         """Wheel acceleration feedback on the drive error [rad/s²], x = R·θw; advances the error's integral.
@@ -206,9 +212,14 @@ class WheelStabiliser:
         kpd, kvd, kp, kv, period = self._gains
         _, _, acceleration, jerk = drive
         lean = self.lean_angle
+        rate_error = body_rate - lean * jerk
+        kvd_hf, corner_step = self._high_pass
+        high_pass = rate_error - self.body_rate_lowpass  # s/(s + ω_c) on the rate error
+        self.body_rate_lowpass += corner_step * high_pass
         balance = (
             kpd * (body_angle - lean * acceleration)
-            + kvd * (body_rate - lean * jerk)
+            + kvd * rate_error
+            + kvd_hf * high_pass
             + acceleration / self.radius
             + self.drive_feedback(wheel_angle, wheel_rate, drive)
             + sum([c * a for c, a in zip(self._interaction, arm_acceleration, strict=True)])

@@ -1,9 +1,9 @@
 """Controller gains: the paper's Tables VI and VII, and the set designed for this model.
 
 Units: K_hp [1/s²], K_hv [1/s] (eq 33); K_pn [1/s²], K_vn [1/s], K_r [1/(kg·m²)] (eq 37); K_pd [1/s²],
-K_vd [1/s] (eq 40); K_px [rad/(s²·m)], K_vx [rad/(s·m)], K_ix [rad/(s³·m)] (the drive loop, an addition to
-the paper); K_p [1/s²],
-K_v [1/s] (eq 47). Observer cutoffs in rad/s, the control period in s.
+K_vd [1/s] (eq 40), K_vd,hf [1/s] above ω_c [rad/s] (an option beyond eq 40); K_px [rad/(s²·m)],
+K_vx [rad/(s·m)], K_ix [rad/(s³·m)] (the drive loop, an addition to the paper); K_p [1/s²], K_v [1/s] (eq 47).
+Observer cutoffs in rad/s, the control period in s.
 
 Every deviation from the paper's numbers is in :func:`designed` with its reason; ``docs/results.md`` has the
 closed-loop eigenvalues that justify them.
@@ -19,6 +19,12 @@ import numpy as np
 from .model import TwmmRobot
 from .observers import DEFAULT_DIFFERENTIATOR_CUTOFF, DEFAULT_DOB_CUTOFF, DEFAULT_RTOB_CUTOFF
 
+_POSITIVE_FIELDS = (
+    *("khp", "khv", "kp", "kv", "kvd_hf_corner", "period"),
+    *("differentiator_cutoff", "dob_cutoff", "rtob_cutoff"),
+)
+"""The gains that must be positive (the others may be zero; all must be finite)."""
+
 
 @dataclass(frozen=True)
 class Gains:
@@ -29,6 +35,9 @@ class Gains:
         kpn, kvn: null-space joint PD per arm joint (eq 37).
         kr: reaction-torque feedback per arm joint (eq 37); zero disables RRC.
         kpd, kvd: passive-joint stabilisation through the wheel (eq 40).
+        kvd_hf, kvd_hf_corner: extra body-rate gain above a corner frequency [1/s, rad/s] (not in the paper; zero
+            by default): eq 40's K_vd becomes K_vd + K_vd,hf·s/(s + ω_c), more damping of the body in the 1-5 Hz
+            band where plate edges shake it, the slow drive loop left as designed (:mod:`wbc_twmm.balance`).
         kpx, kvx: wheel feedback on the drive error, K_px·(x − x_cmd) + K_vx·(ẋ − ẋ_cmd) (positive: a robot
             behind its command first backs its wheel to tilt forward; :mod:`wbc_twmm.balance`, not in the paper).
         kix: integral of the drive-position error [rad/(s³·m)]. The COG task can hold the COG over the axle with
@@ -47,6 +56,8 @@ class Gains:
     kr: tuple[float, float, float] = (10.4, 10.4, 10.4)
     kpd: float = 80.0
     kvd: float = 22.6
+    kvd_hf: float = 0.0
+    kvd_hf_corner: float = 4.0
     kpx: float = 0.0
     kvx: float = 0.0
     kix: float = 0.0
@@ -66,9 +77,11 @@ class Gains:
         for name in ("kpn", "kvn", "kr"):
             if len(getattr(self, name)) != 3:
                 raise ValueError(f"Gains.{name} needs one value per arm joint (3)")
-        for name in ("khp", "khv", "kp", "kv", "period", "differentiator_cutoff", "dob_cutoff", "rtob_cutoff"):
+        for name in _POSITIVE_FIELDS:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"Gains.{name} must be positive, got {getattr(self, name)!r}")
+        if self.kvd_hf < 0.0:
+            raise ValueError(f"Gains.kvd_hf must be non-negative, got {self.kvd_hf!r}")
         if min(self.kr) < 0.0 or min(self.kpn) < 0.0 or min(self.kvn) < 0.0:
             raise ValueError("Gains.kpn, kvn and kr must be non-negative")
         if len(self.weights) != 4 or min(self.weights) <= 0.0:
