@@ -10,7 +10,7 @@ import pytest
 from wbc_twmm import RobotParams, load_robot
 from wbc_twmm.params import ContactParams, PassiveJointParams, WheelMotorParams
 from wbc_twmm.plant import Command, Plant, SensorParams
-from wbc_twmm.terrain import Terrain, rough_floor
+from wbc_twmm.terrain import Terrain, random_rough_floor, rough_floor
 
 
 def _clamped_robot(joints, params=None):
@@ -209,6 +209,23 @@ def test_bad_plant_and_terrain_inputs():
         Terrain([(0.0, 1.0, 0.0)])
     with pytest.raises(ValueError, match="length"):
         Terrain([(0.0, -1.0, 0.005)])
+    with pytest.raises(ValueError, match="span"):
+        random_rough_floor(0, span=(3.0, 1.0))
+    with pytest.raises(ValueError, match="plates"):
+        random_rough_floor(0, plates=-1)
+    with pytest.raises(ValueError, match="no layout"):
+        random_rough_floor(0, plates=20)
+
+
+def test_random_rough_floor_is_reproducible_and_within_its_ranges():
+    floor = random_rough_floor(3)
+    assert floor.as_list() == random_rough_floor(3).as_list()
+    assert floor.as_list() != random_rough_floor(4).as_list()
+    assert len(floor.plates) == 4
+    for plate in floor.plates:
+        assert 0.3 <= plate.x_start <= 3.4 and 0.2 <= plate.length <= 0.45 and 0.004 <= plate.thickness <= 0.006
+    for a, b in zip(floor.plates, floor.plates[1:], strict=False):
+        assert b.x_start - a.x_end >= 0.05
 
 
 def test_truth_rows_record_the_state_they_were_written_at():

@@ -14,6 +14,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Plate:
@@ -133,3 +135,33 @@ DEFAULT_PLATES = ((0.6, 0.3, 0.004), (1.4, 0.25, 0.005), (2.2, 0.4, 0.004), (3.0
 def rough_floor() -> Terrain:
     """The default rough floor of the paper's experiment (Section VII): iron plates along a 3.8 m path."""
     return Terrain(DEFAULT_PLATES)
+
+
+def random_rough_floor(
+    seed: int,
+    plates: int = 4,
+    span: tuple[float, float] = (0.3, 3.4),
+    length: tuple[float, float] = (0.2, 0.45),
+    thickness: tuple[float, float] = (0.004, 0.006),
+    gap: float = 0.05,
+) -> Terrain:
+    """Plates drawn like the default floor's, for checking that a result is not a property of one layout.
+
+    Starts are uniform in ``span``, lengths and thicknesses uniform in their ranges [m], redrawn until every two
+    plates are at least ``gap`` apart. The same seed gives the same floor (``numpy.random.default_rng``).
+
+    Raises:
+        ValueError: a negative plate count, an empty or reversed range, or no layout found in 1000 draws.
+    """
+    if plates < 0:
+        raise ValueError(f"plates must be non-negative, got {plates!r}")
+    for name, (low, high) in (("span", span), ("length", length), ("thickness", thickness)):
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise ValueError(f"{name} must be a finite range (low < high), got {(low, high)!r}")
+    rng = np.random.default_rng(seed)
+    for _ in range(1000):
+        starts = np.sort(rng.uniform(*span, plates))
+        lengths, heights = rng.uniform(*length, plates), rng.uniform(*thickness, plates)
+        if np.all(starts[1:] >= starts[:-1] + lengths[:-1] + gap):
+            return Terrain(zip(starts.tolist(), lengths.tolist(), heights.tolist(), strict=True))
+    raise ValueError(f"no layout of {plates} plates with gaps of {gap} m fits in {span} m after 1000 draws")
