@@ -18,7 +18,7 @@ from wbc_twmm.params import RobotParams, heavier, longer
 from wbc_twmm.plant import Measurement, Plant
 from wbc_twmm.scenarios import metrics, rough_floor
 from wbc_twmm.simulation import simulate
-from wbc_twmm.terrain import flat_floor
+from wbc_twmm.terrain import flat_floor, random_rough_floor
 
 NOMINAL = load_robot()
 
@@ -223,3 +223,36 @@ def test_qp_respects_a_binding_current_limit_and_still_balances():
     assert log.status == "completed"
     assert np.max(np.abs(log["command"][:, :3])) <= limit + 1e-9
     assert np.max(np.abs(log["theta_body"])) < 0.3
+
+
+FLAT_FLOOR_DRIVE = (
+    "measured: on a flat floor the nominal robot ends 5.9 cm short at 16 s: the passive joint's Coulomb friction "
+    "pushes the slow drive loop around (it runs 12 cm ahead at 8 s), and the plates of the default floor happen to "
+    "leave it within 2 cm (docs/controller.md, docs/results.md)"
+)
+
+
+@pytest.mark.xfail(strict=True, reason=FLAT_FLOOR_DRIVE)
+def test_flat_floor_drive_ends_within_2_cm():
+    assert abs(metrics(rough_floor(plates=flat_floor()))["distance"] - 3.8) < 0.02
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rrc_lowers_the_vibration_on_other_floors(seed):
+    """RRC's benefit is not a property of the default plate layout (ten random floors: x 9-49%, z 38-69%)."""
+    floor = random_rough_floor(seed)
+    with_rrc, without = metrics(rough_floor(True, floor)), metrics(rough_floor(False, floor))
+    assert with_rrc["vibration_x"] < without["vibration_x"]
+    assert with_rrc["vibration_z"] < 0.7 * without["vibration_z"]
+
+
+def test_high_frequency_body_damping_lowers_the_vibration(runs):
+    """Gains.kvd_hf (not in the paper): damping the body above 4 rad/s cuts the x vibration with RRC by over a
+    third on the default floor, keeps z and the arrival within 2 cm, and the certificate calls it stable."""
+    gains = replace(designed(NOMINAL), kvd_hf=35.0, kvd_hf_corner=4.0)
+    for params in PLANTS.values():
+        assert closed_loop_eigenvalues(lambda _: WholeBodyController(NOMINAL, gains), load_robot(params())).stable
+    damped, default = metrics(rough_floor(gains=gains)), metrics(runs("nominal", True))
+    assert damped["vibration_x"] < 2.0 / 3.0 * default["vibration_x"]
+    assert damped["vibration_z"] <= default["vibration_z"]
+    assert abs(damped["distance"] - 3.8) < 0.02
