@@ -16,6 +16,7 @@ import pytest
 from wbc_twmm import cli
 from wbc_twmm.logs import REQUIRED_KEYS, RunLog
 from wbc_twmm.plots import DPI, FIGURE_SIZE, ROUGH_FLOOR_FIGURES, cog_figure, save_figure
+from wbc_twmm.terrain import random_rough_floor
 
 EXPECTED_PIXELS = (round(FIGURE_SIZE[0] * DPI), round(FIGURE_SIZE[1] * DPI))  # the PNG size the test expects
 
@@ -192,6 +193,8 @@ def test_entry_point_and_examples_answer_help():
         (["run", "rough-floor", "--plates", "0.6:0.3:x"], "--plates"),
         (["run", "rough-floor", "--plates", "0.6:0.3:0.004,0.8:0.3:0.004"], "overlap"),
         (["run", "rough-floor", "--duration", "-1"], "--duration: must be a positive number of seconds"),
+        (["run", "rough-floor", "--plates", "random:1.5"], "integer seed"),
+        (["run", "rough-floor", "--kvd-hf", "0"], "--kvd-hf: must be positive"),
         (["run", "rough-floor", "--method", "magic"], "--method: invalid choice: 'magic'"),
         (["run", "rough-floor", "--no-rrc", "--rrc-only"], "not allowed with argument --no-rrc"),
         (["run", "paper-sim", "--lines", "1,5"], "--lines"),
@@ -211,6 +214,9 @@ def test_bad_arguments_give_one_line_and_status_2(capsys, argv, needle):
 def test_plates_are_parsed_into_triples():
     assert cli.parse_plates("0.6:0.3:0.004, 1.4:0.25:0.005") == [(0.6, 0.3, 0.004), (1.4, 0.25, 0.005)]
     assert cli.parse_plates("flat") == []
+    assert cli.parse_plates("random:2") == [tuple(p) for p in random_rough_floor(2).as_list()]
+    with pytest.raises(ValueError, match="integer seed"):
+        cli.parse_plates("random:x")
     with pytest.raises(ValueError, match="thickness"):
         cli.parse_plates("0.6:0.3:0")
 
@@ -288,3 +294,13 @@ def test_save_figure_writes_the_fixed_size(tmp_path):
         cog_figure({"a": log}, "y")
     with pytest.raises(ValueError, match="at least one"):
         cog_figure({}, "x")
+
+
+def test_rough_floor_run_takes_a_random_floor_and_the_body_damping_option(tmp_path, capsys):
+    out = tmp_path / "damped"
+    argv = ["run", "rough-floor", "--rrc-only", "--duration", "0.5", "--no-progress", "--out", str(out)]
+    code, stdout, stderr = run_cli(capsys, *argv, "--plates", "random:1", "--kvd-hf", "35", "--kvd-hf-corner", "5")
+    assert code == 0, stderr
+    log = RunLog.load(out / "with_rrc.npz")
+    assert log.metadata["gains"]["kvd_hf"] == 35.0 and log.metadata["gains"]["kvd_hf_corner"] == 5.0
+    assert log.metadata["terrain"] == random_rough_floor(1).as_list()

@@ -30,7 +30,7 @@ import time
 import zipfile
 import zlib
 from collections.abc import Callable, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +46,7 @@ from .plant import SensorParams
 from .plots import parameter_variation_figures, rough_floor_figures
 from .rrc import characteristic_polynomial, effective_arm_inertia, motor_resonance, resonance_ratio
 from .scenarios import PAPER_LINES, ROUGH_FLOOR_DURATION, metrics, paper_simulation, rough_floor
-from .terrain import Terrain
+from .terrain import Terrain, random_rough_floor
 from .terrain import rough_floor as default_rough_floor
 from .viewer import DEFAULT_FPS, LiveViewer, save_replay
 from .wheel import closed_loop_eigenvalues as wheel_loop_eigenvalues
@@ -73,17 +73,25 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parse_plates(text: str) -> list[tuple[float, float, float]]:
-    """Iron plates from ``"X0:LEN:THICK,X0:LEN:THICK,..."`` [m]; ``""`` or ``"flat"`` is a flat floor.
+    """Iron plates from ``"X0:LEN:THICK,X0:LEN:THICK,..."`` [m], ``"flat"`` (or ``""``), or ``"random:SEED"``.
+
+    ``"random:SEED"`` is the seeded layout of :func:`~wbc_twmm.terrain.random_rough_floor`.
 
     Returns:
         (x_start, length, thickness) triples [m], checked by :class:`~wbc_twmm.terrain.Terrain`.
 
     Raises:
-        ValueError: a plate that is not three numbers, a non-positive length or thickness, overlapping plates.
+        ValueError: a plate that is not three numbers, a non-positive length or thickness, overlapping plates, a
+            seed that is not an integer.
     """
     text = text.strip()
     if text in ("", "flat"):
         return []
+    if text.startswith("random:"):
+        seed = text.removeprefix("random:").strip()
+        if not seed.lstrip("-").isdigit():
+            raise ValueError(f"'random:SEED' needs an integer seed, got {seed!r}")
+        return [(x, length, thickness) for x, length, thickness in random_rough_floor(int(seed)).as_list()]
     plates = []
     for i, item in enumerate(text.split(",")):
         fields = item.split(":")
@@ -145,7 +153,22 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
         type=_plates_type,
         default=None,
         metavar="X0:LEN:THICK,...",
-        help="iron plates [m], e.g. 0.6:0.3:0.004,1.4:0.25:0.005 ('flat': none; default: the paper-like floor)",
+        help="iron plates [m], e.g. 0.6:0.3:0.004,1.4:0.25:0.005 ('flat': none; 'random:SEED': a seeded layout; "
+        "default: the paper-like floor)",
+    )
+    p.add_argument(
+        "--kvd-hf",
+        type=_positive_float_type,
+        default=None,
+        metavar="K",
+        help="extra body damping K_vd,hf [1/s] above --kvd-hf-corner (Gains.kvd_hf, beyond the paper; default: off)",
+    )
+    p.add_argument(
+        "--kvd-hf-corner",
+        type=_positive_float_type,
+        default=Gains().kvd_hf_corner,
+        metavar="W",
+        help="corner of --kvd-hf [rad/s] (default: %(default)s)",
     )
     p.add_argument(
         "--duration",
@@ -384,6 +407,9 @@ def run_rough_floor(args: argparse.Namespace) -> int:
     terrain = default_rough_floor() if args.plates is None else Terrain(args.plates)
     sensors = SensorParams(seed=args.seed, **(NOISE if args.noise else {}))
     runs = [r for r in ROUGH_FLOOR_RUNS if not (args.no_rrc and r[2]) and not (args.rrc_only and not r[2])]
+    gains = None
+    if args.kvd_hf is not None:
+        gains = replace(designed(load_robot()), kvd_hf=args.kvd_hf, kvd_hf_corner=args.kvd_hf_corner)
     viewer = None
     if args.view:
         viewer = LiveViewer(load_robot(), terrain, x_span=(0.0, DriveProfile().distance))
@@ -397,6 +423,7 @@ def run_rough_floor(args: argparse.Namespace) -> int:
                 plates=terrain,
                 method=args.method,
                 duration=args.duration,
+                gains=gains,
                 sensors=sensors,
                 progress=label if args.progress else False,
                 on_tick=None if viewer is None else _live_view_callback(viewer),
