@@ -10,6 +10,12 @@ differentiates F at x* by central finite differences. The loop is stable when ev
 inside the unit circle (eigenvalues on it are neutral modes, counted as ``marginal``); the continuous-time
 equivalents s = ln(z)/Ts are reported too. Linearising at a settled *simulated* state would not do: an unstable
 loop saturates its currents, and the saturation hides the instability from the derivative.
+
+The certificate describes small motions about standing still. The plant's regularised Coulomb friction of the
+passive joint (0.2 N·m over 0.01 rad/s) linearises there to a 20 N·m·s/rad damper on the body, a hundred times
+its viscous part; while the robot drives, the friction is a ±0.2 N·m torque instead. The slowest modes depend on
+it (default gains: −0.34 ± 0.19j s⁻¹ with it, −0.16 ± 0.30j s⁻¹ for a plant without the Coulomb term; pass such a
+plant as ``plant_robot`` to see the other regime). ``docs/controller.md`` has the measurements.
 """
 
 from __future__ import annotations
