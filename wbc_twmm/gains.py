@@ -19,12 +19,6 @@ import numpy as np
 from .model import TwmmRobot
 from .observers import DEFAULT_DIFFERENTIATOR_CUTOFF, DEFAULT_DOB_CUTOFF, DEFAULT_RTOB_CUTOFF
 
-_POSITIVE_FIELDS = (
-    *("khp", "khv", "kp", "kv", "kvd_hf_corner", "period"),
-    *("differentiator_cutoff", "dob_cutoff", "rtob_cutoff"),
-)
-"""The gains that must be positive (the others may be zero; all must be finite)."""
-
 
 @dataclass(frozen=True)
 class Gains:
@@ -77,11 +71,14 @@ class Gains:
         for name in ("kpn", "kvn", "kr"):
             if len(getattr(self, name)) != 3:
                 raise ValueError(f"Gains.{name} needs one value per arm joint (3)")
-        for name in _POSITIVE_FIELDS:
+        for name in ("khp", "khv", "kp", "kv", "period", "differentiator_cutoff", "dob_cutoff", "rtob_cutoff"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"Gains.{name} must be positive, got {getattr(self, name)!r}")
-        if self.kvd_hf < 0.0:
-            raise ValueError(f"Gains.kvd_hf must be non-negative, got {self.kvd_hf!r}")
+        if self.kvd_hf < 0.0 or self.kvd_hf_corner <= 0.0:
+            raise ValueError(
+                f"Gains.kvd_hf must be non-negative and Gains.kvd_hf_corner positive, got {self.kvd_hf!r} and "
+                f"{self.kvd_hf_corner!r}"
+            )
         if min(self.kr) < 0.0 or min(self.kpn) < 0.0 or min(self.kvn) < 0.0:
             raise ValueError("Gains.kpn, kvn and kr must be non-negative")
         if len(self.weights) != 4 or min(self.weights) <= 0.0:
