@@ -49,7 +49,7 @@ def main() -> None:
             runs = {rrc: metrics(rough_floor(rrc, terrain, PLANTS[args.plant](), gains=gains)) for rrc in (True, False)}
         on, off = runs[True], runs[False]
         red_x = 1.0 - on["vibration_x"] / off["vibration_x"]
-        red_z = 1.0 - on["vibration_z"] / off["vibration_z"] if off["vibration_z"] > 0 else float("nan")
+        red_z = 1.0 - on["vibration_z"] / off["vibration_z"]
         print(
             f"{label:<10} {on['vibration_x'] * 1e3:11.3f} /{off['vibration_x'] * 1e3:7.3f}      {red_x:6.0%}"
             f" {on['vibration_z'] * 1e3:11.3f} /{off['vibration_z'] * 1e3:7.3f}      {red_z:6.0%}"

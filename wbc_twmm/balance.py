@@ -214,7 +214,9 @@ class WheelStabiliser:
         lean = self.lean_angle
         rate_error = body_rate - lean * jerk
         kvd_hf, corner_step = self._high_pass
-        high_pass = rate_error - self.body_rate_lowpass  # s/(s + ω_c) on the rate error
+        # s/(s + ω_c) on the rate error. The low-pass runs also when K_vd,hf = 0: the certificate then sees a
+        # decaying state instead of a neutral one (an eigenvalue of exactly 1).
+        high_pass = rate_error - self.body_rate_lowpass
         self.body_rate_lowpass += corner_step * high_pass
         balance = (
             kpd * (body_angle - lean * acceleration)
