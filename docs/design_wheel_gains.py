@@ -29,9 +29,11 @@ CANDIDATES = [
     (208.0, 35.0, 20.0, 60.0, 0.0),
     (208.0, 22.0, 12.0, 46.0, 1.0),
     (208.0, 35.0, 20.0, 60.0, 1.0),
-    (208.0, 35.0, 20.0, 60.0, 3.0),  # the default
+    (208.0, 35.0, 20.0, 60.0, 3.0),  # the default until the passive joint's friction acted on the wheel
     (208.0, 35.0, 20.0, 60.0, 6.0),
     (208.0, 50.0, 25.0, 70.0, 0.0),
+    (81.0, 31.5, 21.0, 42.5, 0.0),
+    (81.0, 31.5, 21.0, 42.5, 4.0),  # the default: the --search optimum, rounded
 ]
 
 
@@ -82,7 +84,7 @@ def search() -> None:
             )
         return value
 
-    minimize(cost, np.log(list(WHEEL_GAINS.values())), method="Nelder-Mead", options={"maxfev": 250, "xatol": 0.01})
+    minimize(cost, np.log(list(WHEEL_GAINS.values())), method="Nelder-Mead", options={"maxfev": 500, "xatol": 0.01})
 
 
 if __name__ == "__main__":

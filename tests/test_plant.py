@@ -57,8 +57,13 @@ def test_energy_of_unforced_frictionless_plant_is_conserved():
     assert _energy_deviation(0.5e-4) < 0.7 * deviation
 
 
+_FRICTIONLESS_BEARING = RobotParams(
+    wheel_motor=WheelMotorParams(viscous_friction=0.0), passive_joint=PassiveJointParams(viscous=0.0, coulomb=0.0)
+)
+
+
 def test_wheel_torque_rolls_without_slip_at_the_rolling_radius():
-    robot = _clamped_robot(RIGID_CART, RobotParams(wheel_motor=WheelMotorParams(viscous_friction=0.0)))
+    robot = _clamped_robot(RIGID_CART, _FRICTIONLESS_BEARING)
     plant = Plant(robot)
     p = robot.params
     torque = 5.0
@@ -80,7 +85,7 @@ def test_wheel_torque_rolls_without_slip_at_the_rolling_radius():
 
 def test_wheel_climbs_a_plate_and_comes_down():
     thickness = 0.005
-    robot = _clamped_robot(RIGID_CART)
+    robot = _clamped_robot(RIGID_CART, _FRICTIONLESS_BEARING)  # coasting: the bearing's friction would stop it
     plant = Plant(robot, terrain=Terrain([(0.3, 0.3, thickness)]))
     plant.reset(forward_speed=0.5)
     ix, iz = robot.joints["base_x"].idx_q, robot.joints["base_z"].idx_q
@@ -111,6 +116,32 @@ def test_wheel_leaves_the_ground_when_dropped():
     while not plant.truth().in_contact and plant.t < 1.0:
         plant.step()
     assert plant.t == pytest.approx(math.sqrt(2 * height / robot.params.gravity), abs=2 * plant.dt)  # free fall
+
+
+def test_passive_joint_friction_is_internal_in_flight():
+    # In flight only gravity acts from outside, and it exerts no torque about the centre of mass: whatever the
+    # bearing's friction does between body and wheel, the centroidal angular momentum (Pinocchio's, of the
+    # link-side bodies) stays put. A friction torque against the non-turning axle frame would change it by its
+    # impulse, about 0.1 N·m·s here.
+    plant = Plant(load_robot())
+    robot = plant.robot
+    j = robot.joints
+    plant.apply(Command.zero())
+    plant.q[j["base_z"].idx_q] += 3.0  # well clear of the floor for the 0.5 s of the test
+    plant.v[j["wheel"].idx_v], plant.v[j["body"].idx_v] = 3.0, -1.0
+    data = robot.model.createData()
+
+    def angular_momentum() -> float:
+        return float(pin.computeCentroidalMomentum(robot.model, data, plant.q, plant.v).angular[1])
+
+    start, slip = angular_momentum(), 4.0
+    for _ in range(5000):
+        plant.step()
+        assert not plant.truth().in_contact
+    slip_after = plant.v[j["wheel"].idx_v] - plant.v[j["body"].idx_v]
+    assert abs(slip_after) < 0.8 * slip  # the friction did slow the wheel against the body
+    wheel_momentum = robot.params.wheel_mass * robot.params.wheel_radius**2 / 2 * slip
+    assert abs(angular_momentum() - start) < 1e-3 * wheel_momentum
 
 
 def test_plucked_arm_rings_at_the_documented_frequency():

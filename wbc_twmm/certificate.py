@@ -11,11 +11,12 @@ inside the unit circle (eigenvalues on it are neutral modes, counted as ``margin
 equivalents s = ln(z)/Ts are reported too. Linearising at a settled *simulated* state would not do: an unstable
 loop saturates its currents, and the saturation hides the instability from the derivative.
 
-The certificate describes small motions about standing still. The plant's regularised Coulomb friction of the
-passive joint (0.2 N·m over 0.01 rad/s) linearises there to a 20 N·m·s/rad damper on the body, a hundred times
-its viscous part; while the robot drives, the friction is a ±0.2 N·m torque instead. The slowest modes depend on
-it (default gains: −0.34 ± 0.19j s⁻¹ with it, −0.16 ± 0.30j s⁻¹ for a plant without the Coulomb term; pass such a
-plant as ``plant_robot`` to see the other regime). ``docs/controller.md`` has the measurements.
+The certificate describes small motions about standing still. There the passive joint's regularised Coulomb
+friction (0.2 N·m over 0.01 rad/s, between body and wheel) linearises to a 20 N·m·s/rad damper between the two,
+in parallel with the wheel motor; while the robot drives it is a ±0.2 N·m torque, which the wheel's DOB takes out.
+The drive modes hardly depend on it (default gains, slowest −0.535 ± 0.22j s⁻¹ with the Coulomb term and
+−0.533 ± 0.22j s⁻¹ without), the modes of the arm do (with RRC −3.8 ± 26.1j s⁻¹ with it, −4.3 ± 11.6j s⁻¹
+without); pass a plant without the Coulomb term as ``plant_robot`` to see the sliding regime.
 """
 
 from __future__ import annotations

@@ -113,15 +113,18 @@ def table_vii() -> Gains:
     )
 
 
-WHEEL_GAINS = {"kpd": 208.0, "kvd": 35.0, "kpx": 20.0, "kvx": 60.0, "kix": 3.0}
+WHEEL_GAINS = {"kpd": 81.0, "kvd": 31.5, "kpx": 21.0, "kvx": 42.5, "kix": 4.0}
 """K_pd [1/s²], K_vd [1/s], K_px, K_vx, K_ix (drive loop) of the default controller.
 
 Chosen with the closed-loop certificate (:mod:`wbc_twmm.certificate`: plant + observers + task stack + wheel loop
-linearised through the real step functions); ``docs/design_wheel_gains.py`` prints the scan that led here. A pole
-placement on the body + drive model with the arm held (:func:`wbc_twmm.wheel.linearise_passive_joint`) does not
-transfer: the COG task moves the arm to hold the COG over the axle, which takes most of the gravity instability
-out of the body, leaves a neutral tilt, and reverses the sign that position feedback needs
-(``docs/controller.md``).
+linearised through the real step functions): ``python docs/design_wheel_gains.py --search`` maximises the slowest
+decay rate below 8 rad/s (penalising damping ratios under 0.45) over the nominal robot with and without RRC and
+the heavier and longer robots with RRC, and lands here (rounded; slowest modes −0.53 ± 0.22j, −0.47 ± 0.20j,
+−0.55 ± 0.25j and −0.32 ± 0.20j s⁻¹; the longer robot's 6.4 rad/s mode keeps ζ = 0.19). Its K_pd comes out at
+Table VI's 80. A pole placement on the body + drive model with the
+arm held (:func:`wbc_twmm.wheel.linearise_passive_joint`) does not transfer: the COG task moves the arm to hold the
+COG over the axle, which takes most of the gravity instability out of the body, leaves a neutral tilt, and
+reverses the sign that position feedback needs (``docs/controller.md``).
 """
 
 
@@ -132,8 +135,7 @@ def designed(robot: TwmmRobot) -> Gains:
     - Null space: eq 20's K_pn = ω_a², K_vn = 4·ω_a with ω_a the arm's lowest mode on this model
       (:meth:`wbc_twmm.model.TwmmRobot.arm_modes`, 15.0 rad/s: Table VI's 225 and 60), and Table VI's K_r = 10.4.
       Eq 20 applied per joint (K_r = 4/M_a,k = 15.8, 37.8, 247 with ω_a = 25 rad/s per joint) damps the arm as
-      well but, added unprojected by eq 31, its stiffer null-space PD fights the COG task and the vibration
-      reduction on the rough floor drops from 38% to 17% in x (docs/results.md).
+      well but, added unprojected by eq 31, its stiffer null-space PD fights the COG task (docs/results.md).
     - Wheel: the paper's K_pd = 10.5 does not stabilise the body once eq 38's gravity sign is corrected; K_pd,
       K_vd and the drive-position gains are :data:`WHEEL_GAINS`, tuned on the full closed loop.
     - Eq 47's K_p = 900, K_v = 60 (Table VII).

@@ -79,7 +79,9 @@ class WheelMotorParams:
 class PassiveJointParams:
     """Friction of the passive body joint (the paper, Section VIII, calls it large and hard to model).
 
-    Torque on the body joint: -viscous·θ̇0 - coulomb·tanh(θ̇0 / velocity_scale).
+    The passive joint is the body's bearing on the axle; its friction acts between the wheel and the body:
+    τf = viscous·(θ̇w − θ̇0) + coulomb·tanh((θ̇w − θ̇0)/velocity_scale), −τf on the wheel and +τf on the body
+    (:mod:`wbc_twmm.plant`).
     """
 
     viscous: float = 0.2

@@ -4,8 +4,12 @@ The link side is Pinocchio's rigid multibody (joints ``base_x``, ``base_z``, ``w
 each arm motor is a separate rotor state. The generalised forces on the link side are
 
 - arm joint k: the spring/damper torque τs,k = K_k·(θm,k − q_k) + c_k·(θ̇m,k − q̇_k);
-- wheel: τw − D_w·(θ̇w − θ̇0), with τw = K_t,w·i_w from the wheel motor in the body; body: the reaction,
-  −τw + D_w·(θ̇w − θ̇0), minus the passive joint's friction (viscous + regularised Coulomb);
+- wheel: τw − τf, with τw = K_t,w·i_w from the wheel motor in the body and τf the friction between wheel and
+  body, τf = (D_w + D_0)·(θ̇w − θ̇0) + F_c·tanh((θ̇w − θ̇0)/v_0) (the motor's viscous friction D_w and the passive
+  joint's viscous D_0 and regularised Coulomb F_c); body: the reaction, −τw + τf. The passive joint is the
+  body's bearing on the axle, so its friction is an internal torque between body and wheel: in flight it leaves
+  the centroidal angular momentum unchanged (``tests/test_plant.py``). The axle frame (joints ``base_x``,
+  ``base_z``) does not turn and takes no torque;
 - the wheel-terrain contact force at every penetrating feature (:mod:`wbc_twmm.terrain`), passed to ``pin.aba``
   as an external force on the wheel joint: normal F_n = max(0, k·δ + c·δ̇), tangential −μ·F_n·tanh(v_slip/v_s).
 
@@ -220,8 +224,8 @@ class Plant:
         self._radius = p.wheel_radius
         self._wheel_kt = p.wheel_motor.torque_constant
         self._wheel_limit = p.wheel_motor.current_limit
-        self._body_coulomb = p.passive_joint.coulomb
-        self._body_vscale = p.passive_joint.velocity_scale
+        self._bearing_coulomb = p.passive_joint.coulomb
+        self._bearing_vscale = p.passive_joint.velocity_scale
         c = p.contact
         self._k_contact, self._c_contact = c.stiffness, c.damping
         self._mu, self._vslip = c.friction, c.slip_velocity_scale
@@ -305,7 +309,9 @@ class Plant:
         np.dot(self._linear, self._state, out=forces)
         state = self._state.tolist()
         q, v = state, state[self._nv + 3 :]
-        forces[self._ib] -= self._body_coulomb * math.tanh(v[self._ib] / self._body_vscale)
+        coulomb = self._bearing_coulomb * math.tanh((v[self._iw] - v[self._ib]) / self._bearing_vscale)
+        forces[self._iw] -= coulomb  # the bearing's Coulomb friction: on the wheel, and its reaction on the body
+        forces[self._ib] += coulomb
         self._contact_force(q, v)
         np.copyto(self._link_acc, pin.aba(self._model, self._data, self.q, self.v, self._link_forces, self._fext))
         np.copyto(self._motor_acc, self._motor_forces)
@@ -318,8 +324,9 @@ class Plant:
     def _build_linear_forces(self) -> None:
         """The generalised forces that are affine in the state, as one matrix: forces = A·[S, 1].
 
-        Rows 0..nv-1 are link-side generalised forces (arm springs and dampers, wheel-motor and body viscous
-        friction); rows nv..nv+2 are the arm motor accelerations (J_m·θ̈m = K_t·i − τs − D·θ̇m).
+        Rows 0..nv-1 are link-side generalised forces (arm springs and dampers, the viscous friction between wheel
+        and body: the wheel motor's and the passive joint's); rows nv..nv+2 are the arm motor accelerations
+        (J_m·θ̈m = K_t·i − τs − D·θ̇m).
         """
         p, nv = self.robot.params, self._nv
         n = nv + 3
@@ -333,11 +340,11 @@ class Plant:
                 A[row, n + m] += sign * scale * act.damping
                 A[row, n + idx] -= sign * scale * act.damping
             A[m, n + m] -= act.viscous_friction / act.rotor_inertia
-        bw, iw, ib = p.wheel_motor.viscous_friction, self._iw, self._ib
+        bw, iw, ib = p.wheel_motor.viscous_friction + p.passive_joint.viscous, self._iw, self._ib
         A[iw, n + iw] -= bw
         A[iw, n + ib] += bw
         A[ib, n + iw] += bw
-        A[ib, n + ib] -= bw + p.passive_joint.viscous
+        A[ib, n + ib] -= bw
         self._linear = A
         self._stiffness = np.array([a.stiffness for a in p.arm])
         self._damping = np.array([a.damping for a in p.arm])
