@@ -206,7 +206,7 @@ def test_rtob_follows_the_true_reaction_torque_in_closed_loop(runs, plant):
 
 VIBRATION = (
     "measured: RRC lowers the 1 Hz high-passed COG {} error by {}%, not 50%: the baseline's arm mode is damped "
-    "(ζ 0.02-0.03 in the certificate) and rings little, and most of what remains with RRC is the rigid response "
+    "(ζ ≈ 0.02 in the certificate) and rings little, and most of what remains with RRC is the rigid response "
     "to the plate edges, which RRC does not act on (docs/results.md)"
 )
 

@@ -121,10 +121,10 @@ linearised through the real step functions): ``python docs/design_wheel_gains.py
 decay rate below 8 rad/s (penalising damping ratios under 0.45) over the nominal robot with and without RRC and
 the heavier and longer robots with RRC, and lands here (rounded; slowest modes −0.53 ± 0.22j, −0.47 ± 0.20j,
 −0.55 ± 0.25j and −0.32 ± 0.20j s⁻¹; the longer robot's 6.4 rad/s mode keeps ζ = 0.19). Its K_pd comes out at
-Table VI's 80. A pole placement on the body + drive model with the
-arm held (:func:`wbc_twmm.wheel.linearise_passive_joint`) does not transfer: the COG task moves the arm to hold the
-COG over the axle, which takes most of the gravity instability out of the body, leaves a neutral tilt, and
-reverses the sign that position feedback needs (``docs/controller.md``).
+Table VI's 80. A pole placement on the body + drive model with the arm held
+(:func:`wbc_twmm.wheel.linearise_passive_joint`) does not transfer: the COG task moves the arm to hold the COG over
+the axle, which takes most of the gravity instability out of the body, leaves a neutral tilt, and reverses the
+sign that position feedback needs (``docs/controller.md``).
 """
 
 
