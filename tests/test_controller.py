@@ -15,7 +15,7 @@ from wbc_twmm.controller import SensorFault, WholeBodyController
 from wbc_twmm.gains import designed, table_vi, table_vii
 from wbc_twmm.observers import interactive_torque
 from wbc_twmm.params import RobotParams, heavier, longer
-from wbc_twmm.plant import Measurement, Plant
+from wbc_twmm.plant import Measurement, Plant, SensorParams
 from wbc_twmm.scenarios import metrics, rough_floor
 from wbc_twmm.simulation import simulate
 from wbc_twmm.terrain import flat_floor, random_rough_floor
@@ -225,6 +225,20 @@ def test_rrc_halves_vertical_vibration(runs, plant):
 def test_rrc_halves_horizontal_vibration(runs, plant):
     with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))
     assert with_rrc["vibration_x"] <= 0.5 * without["vibration_x"]
+
+
+def test_sensor_noise_and_bias_leave_the_study_intact(runs):
+    """Gyro noise 5 mrad/s, inclinometer noise 1 mrad and bias 5 mrad, gyro bias 2 mrad/s, current noise 10 mA
+    (docs/results.md, "Sensor noise and bias"): the vibration and the arrival barely move."""
+    sensors = SensorParams(
+        body_rate_noise=0.005, body_angle_noise=0.001, body_angle_bias=0.005, body_rate_bias=0.002, current_noise=0.01
+    )
+    noisy, ideal = metrics(rough_floor(sensors=sensors)), metrics(runs("nominal", True))
+    assert noisy["status"] == "completed"
+    assert noisy["vibration_x"] < 1.05 * ideal["vibration_x"]
+    assert noisy["vibration_z"] < 1.05 * ideal["vibration_z"]
+    assert abs(noisy["distance"] - 3.8) < 0.02
+    assert noisy["rtob_error"] < 0.05
 
 
 def test_qp_matches_the_paper_method_when_no_bound_binds(runs):
