@@ -98,6 +98,12 @@ def test_bad_controller_arguments():
         replace(designed(NOMINAL), kpd=math.nan)
     with pytest.raises(ValueError, match="weights"):
         replace(designed(NOMINAL), weights=(1.0, 0.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="body_angle_crossover"):
+        replace(designed(NOMINAL), body_angle_crossover=-1.0)
+    with pytest.raises(ValueError, match="needs the estimator"):
+        replace(designed(NOMINAL), inclinometer_apparent_vertical=True)
+    with pytest.raises(ValueError, match="Nyquist"):
+        WholeBodyController(NOMINAL, replace(designed(NOMINAL), body_angle_crossover=1e4))
 
 
 # -- the rough-floor study, for each plant variant ------------------------------------------------------------
@@ -239,6 +245,34 @@ def test_sensor_noise_and_bias_leave_the_study_intact(runs):
     assert noisy["vibration_z"] < 1.05 * ideal["vibration_z"]
     assert abs(noisy["distance"] - 3.8) < 0.02
     assert noisy["rtob_error"] < 0.05
+
+
+ACCELEROMETER = SensorParams(inclinometer_height=NOMINAL.params.lengths[0])  # at the body's point mass
+
+
+def test_an_accelerometer_inclinometer_needs_the_body_angle_estimator(runs):
+    """An inclinometer that reads the apparent vertical makes the wheel's absolute angle (encoder + θ0) look
+    behind whenever the wheel accelerates, and eq 47's loop (gain R·K_p/g ≈ 18) runs away; fused with the gyro
+    (BodyAngleEstimator, the drive's acceleration added back) the rough-floor study runs as with an ideal sensor."""
+    plant = Plant(load_robot(), terrain=flat_floor(), sensors=ACCELEROMETER)
+    assert simulate(plant, WholeBodyController(NOMINAL), 1.0).status == "fell"
+    gains = replace(designed(NOMINAL), body_angle_crossover=0.5, inclinometer_apparent_vertical=True)
+    assert closed_loop_eigenvalues(lambda _: WholeBodyController(NOMINAL, gains), load_robot()).stable
+    fused, ideal = metrics(rough_floor(gains=gains, sensors=ACCELEROMETER)), metrics(runs("nominal", True))
+    assert fused["status"] == "completed"
+    assert abs(fused["distance"] - 3.8) < 0.02
+    assert fused["vibration_x"] < 1.1 * ideal["vibration_x"]
+    assert fused["vibration_z"] < 1.1 * ideal["vibration_z"]
+
+
+def test_the_body_angle_estimator_leaves_an_ideal_inclinometer_alone(runs):
+    fused, ideal = (
+        metrics(rough_floor(gains=replace(designed(NOMINAL), body_angle_crossover=0.5))),
+        metrics(runs("nominal", True)),
+    )
+    assert fused["vibration_x"] == pytest.approx(ideal["vibration_x"], rel=0.01)
+    assert fused["vibration_z"] == pytest.approx(ideal["vibration_z"], rel=0.01)
+    assert fused["distance"] == pytest.approx(ideal["distance"], abs=1e-3)
 
 
 def test_qp_matches_the_paper_method_when_no_bound_binds(runs):

@@ -195,6 +195,8 @@ def test_entry_point_and_examples_answer_help():
         (["run", "rough-floor", "--duration", "-1"], "--duration: must be a positive number of seconds"),
         (["run", "rough-floor", "--plates", "random:1.5"], "integer seed"),
         (["run", "rough-floor", "--kvd-hf", "0"], "--kvd-hf: must be positive"),
+        (["run", "rough-floor", "--accelerometer", "-0.1"], "--accelerometer: must be >= 0"),
+        (["run", "rough-floor", "--body-angle-crossover", "nan"], "--body-angle-crossover: must be finite"),
         (["run", "rough-floor", "--method", "magic"], "--method: invalid choice: 'magic'"),
         (["run", "rough-floor", "--no-rrc", "--rrc-only"], "not allowed with argument --no-rrc"),
         (["run", "paper-sim", "--lines", "1,5"], "--lines"),
@@ -304,3 +306,15 @@ def test_rough_floor_run_takes_a_random_floor_and_the_body_damping_option(tmp_pa
     log = RunLog.load(out / "with_rrc.npz")
     assert log.metadata["gains"]["kvd_hf"] == 35.0 and log.metadata["gains"]["kvd_hf_corner"] == 5.0
     assert log.metadata["terrain"] == random_rough_floor(1).as_list()
+
+
+def test_rough_floor_run_takes_an_accelerometer_inclinometer(tmp_path, capsys):
+    out = tmp_path / "accelerometer"
+    argv = ["run", "rough-floor", "--rrc-only", "--duration", "0.5", "--no-progress", "--out", str(out)]
+    code, stdout, stderr = run_cli(capsys, *argv, "--accelerometer", "0.125")
+    assert code == 0, stderr
+    log = RunLog.load(out / "with_rrc.npz")
+    assert log.status == "completed"
+    assert log.metadata["sensors"]["inclinometer_height"] == 0.125
+    gains = log.metadata["gains"]
+    assert gains["body_angle_crossover"] == cli.ACCELEROMETER_CROSSOVER and gains["inclinometer_apparent_vertical"]

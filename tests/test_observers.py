@@ -7,6 +7,7 @@ import pytest
 
 from wbc_twmm import load_robot
 from wbc_twmm.observers import (
+    BodyAngleEstimator,
     DisturbanceObserver,
     PseudoDifferentiator,
     ReactionTorqueObserver,
@@ -191,6 +192,56 @@ def test_rtob_follows_the_spring_torque_on_the_plant():
     assert np.all(rms < 0.05 * span)
 
 
+# -- body-angle estimator --------------------------------------------------------------------------------------
+def _run_estimator(estimator, inclination, gyro, acceleration=None):
+    out = np.empty((len(inclination), 2))
+    for k, (angle, rate) in enumerate(zip(inclination, gyro, strict=True)):
+        a = 0.0 if acceleration is None else acceleration[k]
+        out[k] = estimator.update(angle, rate, a)
+    return out
+
+
+@pytest.mark.parametrize("omega", [0.1, 0.5, 2.0])
+def test_body_angle_estimator_follows_the_inclinometer_as_its_low_pass(omega):
+    # Gyro silent: the angle estimate is the inclinometer through (2ζω_c·s + ω_c²)/(s² + 2ζω_c·s + ω_c²), written
+    # out here for ζ = 1, not taken from the estimator.
+    crossover = 0.5
+    t = np.arange(int(round(40.0 * 2 * math.pi / omega / TS))) * TS
+    estimate = _run_estimator(BodyAngleEstimator(crossover, TS), np.sin(omega * t), np.zeros_like(t))[:, 0]
+    s = 1j * omega
+    expected = abs((2 * crossover * s + crossover**2) / (s * s + 2 * crossover * s + crossover**2))
+    late = t > t[-1] / 2
+    assert np.abs(estimate[late]).max() == pytest.approx(expected, rel=0.01)
+
+
+def test_body_angle_estimator_is_exact_on_consistent_sensors_and_learns_a_gyro_bias():
+    t = np.arange(60_000) * TS
+    angle, rate = 0.05 * np.sin(2.0 * t), 0.1 * np.cos(2.0 * t)
+    estimator = BodyAngleEstimator(0.5, TS)
+    estimator.reset(angle[0], rate[0])
+    out = _run_estimator(estimator, angle[1:], rate[1:])
+    np.testing.assert_allclose(out[:, 0], angle[1:], atol=1e-7)  # the trapezoidal rule's error, Ts²·θ⃛/12 per step
+    np.testing.assert_allclose(out[:, 1], rate[1:], atol=1e-8)
+    # A gyro reading 0.01 rad/s too high: learnt within 1% after 60 s, the angle back on the inclinometer's.
+    estimator = BodyAngleEstimator(0.5, TS)
+    estimator.reset(angle[0], rate[0])
+    out = _run_estimator(estimator, angle[1:], rate[1:] + 0.01)
+    assert estimator.gyro_bias == pytest.approx(0.01, rel=0.01)
+    assert np.abs(out[-1000:, 0] - angle[-1000:]).max() < 1e-4
+    assert np.abs(out[-1000:, 1] - rate[-1000:]).max() < 1e-4
+
+
+def test_body_angle_estimator_undoes_the_apparent_vertical():
+    # An accelerometer inclinometer on a body held level while the robot accelerates a(t) reads −atan(a/g).
+    t = np.arange(20_000) * TS
+    acceleration = 0.3 * np.sin(0.8 * t)
+    reading = -np.arctan(acceleration / 9.81)
+    plain = _run_estimator(BodyAngleEstimator(0.5, TS), reading, np.zeros_like(t))[:, 0]
+    told = _run_estimator(BodyAngleEstimator(0.5, TS), reading, np.zeros_like(t), acceleration)[:, 0]
+    assert np.abs(plain).max() > 0.02
+    assert np.abs(told).max() < 1e-9
+
+
 @pytest.mark.parametrize(
     "call,name",
     [
@@ -206,6 +257,9 @@ def test_rtob_follows_the_spring_torque_on_the_plant():
         (lambda: DisturbanceObserver(0.1, 1.0, period=math.nan), "period"),
         (lambda: ReactionTorqueObserver(0.1, 1.0, viscous_friction=-1.0), "viscous_friction"),
         (lambda: ReactionTorqueObserver([0.1, 0.2], [1.0, 1.0, 1.0]), "shape"),
+        (lambda: BodyAngleEstimator(0.0), "cutoff"),
+        (lambda: BodyAngleEstimator(4000.0), "Nyquist"),
+        (lambda: BodyAngleEstimator(0.5, damping=0.0), "damping"),
     ],
 )
 def test_bad_input_raises_value_error_naming_it(call, name):

@@ -83,6 +83,26 @@ def test_wheel_torque_rolls_without_slip_at_the_rolling_radius():
     assert plant.v[robot.joints["base_x"].idx_v] == pytest.approx(expected, rel=2e-3)
 
 
+@pytest.mark.parametrize("height", [0.0, 0.3])
+def test_accelerometer_inclinometer_reads_the_apparent_vertical(height):
+    # A rigid cart (body and arm clamped upright) pushed by the wheel accelerates at a constant a; an accelerometer
+    # on the body reads the specific force (a, g), tilted forward by atan(a/g), so the body looks tilted back by
+    # that much. a is taken from the axle's velocity by finite differences, not from the plant's accelerations.
+    robot = _clamped_robot(RIGID_CART, _FRICTIONLESS_BEARING)
+    plant = Plant(robot, sensors=SensorParams(inclinometer_height=height))
+    ix = robot.joints["base_x"].idx_v
+    assert plant.measure().body_angle == pytest.approx(0.0, abs=1e-9)  # at rest: the true angle
+    command = Command(np.zeros(3), 10.0 / robot.params.wheel_motor.torque_constant)
+    for _ in range(2000):
+        plant.step(command)
+    v0, t0 = plant.v[ix], plant.t
+    for _ in range(1000):
+        plant.step(command)
+    acceleration = (plant.v[ix] - v0) / (plant.t - t0)
+    assert acceleration > 0.5
+    assert plant.measure().body_angle == pytest.approx(-math.atan(acceleration / robot.params.gravity), rel=2e-3)
+
+
 def test_wheel_climbs_a_plate_and_comes_down():
     thickness = 0.005
     robot = _clamped_robot(RIGID_CART, _FRICTIONLESS_BEARING)  # coasting: the bearing's friction would stop it
@@ -234,6 +254,8 @@ def test_bad_plant_and_terrain_inputs():
         Plant(load_robot(), dt=0.0)
     with pytest.raises(ValueError, match="body_angle_noise"):
         SensorParams(body_angle_noise=-1.0)
+    with pytest.raises(ValueError, match="inclinometer_height"):
+        SensorParams(inclinometer_height=-0.1)
     with pytest.raises(ValueError, match="overlap"):
         Terrain([(0.0, 1.0, 0.005), (0.5, 1.0, 0.005)])
     with pytest.raises(ValueError, match="thickness"):

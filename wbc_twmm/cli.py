@@ -4,6 +4,7 @@
 
     wbc-twmm run rough-floor [--out DIR] [--plates X0:LEN:THICK,...] [--duration S] [--method paper|nullspace|qp]
                              [--no-rrc | --rrc-only] [--view] [--seed N] [--noise] [--no-progress]
+                             [--kvd-hf K [--kvd-hf-corner W]] [--accelerometer H] [--body-angle-crossover W]
     wbc-twmm run paper-sim   [--out DIR] [--lines 1,2,3,4] [--duration S] [--method ...] [--no-progress]
     wbc-twmm replay LOG.npz  [--out FILE.html] [--fps F] [--serve] [--port N]
     wbc-twmm plot LOG.npz [LOG.npz ...] [--out DIR]
@@ -53,6 +54,8 @@ from .wheel import closed_loop_eigenvalues as wheel_loop_eigenvalues
 
 NOISE = {"body_angle_noise": 2.0e-4, "body_rate_noise": 2.0e-3}
 """Sensor noise of ``--noise``: inclinometer 0.2 mrad and gyro 2 mrad/s standard deviations (Gaussian)."""
+ACCELEROMETER_CROSSOVER = 0.5
+"""Body-angle estimator crossover [rad/s] with ``--accelerometer`` (docs/results.md, "Sensor noise and bias")."""
 
 ROUGH_FLOOR_RUNS = (("with_rrc", "with RRC", True), ("without_rrc", "without RRC", False))
 """(file stem, label, rrc) of the rough-floor study's two runs."""
@@ -123,13 +126,27 @@ def _duration_type(text: str) -> float:
     return value
 
 
-def _positive_float_type(text: str) -> float:
+def _number(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0.0):
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def _positive_float_type(text: str) -> float:
+    value = _number(text)
+    if value <= 0.0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
+    return value
+
+
+def _non_negative_float_type(text: str) -> float:
+    value = _number(text)
+    if value < 0.0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
     return value
 
 
@@ -169,6 +186,23 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
         default=Gains().kvd_hf_corner,
         metavar="W",
         help="corner of --kvd-hf [rad/s] (default: %(default)s)",
+    )
+    p.add_argument(
+        "--accelerometer",
+        type=_non_negative_float_type,
+        default=None,
+        metavar="H",
+        help="the inclinometer is an accelerometer H m above the axle on the body, reading the apparent vertical "
+        "(SensorParams.inclinometer_height); the controller fuses it with the gyro and adds the drive's "
+        "acceleration back (default: an ideal angle sensor)",
+    )
+    p.add_argument(
+        "--body-angle-crossover",
+        type=_positive_float_type,
+        default=None,
+        metavar="W",
+        help="fuse inclinometer and gyro at W rad/s (Gains.body_angle_crossover, beyond the paper; default: off, "
+        f"{ACCELEROMETER_CROSSOVER} with --accelerometer)",
     )
     p.add_argument(
         "--duration",
@@ -401,15 +435,27 @@ def _live_view_callback(viewer: LiveViewer) -> Callable:
     return on_tick
 
 
+def _rough_floor_gains(args: argparse.Namespace) -> Gains | None:
+    """The designed gains with the options of ``run rough-floor``; ``None`` when none is given (the default)."""
+    options: dict = {}
+    if args.kvd_hf is not None:
+        options.update(kvd_hf=args.kvd_hf, kvd_hf_corner=args.kvd_hf_corner)
+    crossover = args.body_angle_crossover
+    if args.accelerometer is not None:
+        crossover = ACCELEROMETER_CROSSOVER if crossover is None else crossover
+        options["inclinometer_apparent_vertical"] = True
+    if crossover is not None:
+        options["body_angle_crossover"] = crossover
+    return replace(designed(load_robot()), **options) if options else None
+
+
 def run_rough_floor(args: argparse.Namespace) -> int:
     """The rough-floor study (``run rough-floor`` and ``examples/rough_floor.py``); see the module docstring."""
     out: Path = args.out
     terrain = default_rough_floor() if args.plates is None else Terrain(args.plates)
-    sensors = SensorParams(seed=args.seed, **(NOISE if args.noise else {}))
+    sensors = SensorParams(seed=args.seed, inclinometer_height=args.accelerometer, **(NOISE if args.noise else {}))
     runs = [r for r in ROUGH_FLOOR_RUNS if not (args.no_rrc and r[2]) and not (args.rrc_only and not r[2])]
-    gains = None
-    if args.kvd_hf is not None:
-        gains = replace(designed(load_robot()), kvd_hf=args.kvd_hf, kvd_hf_corner=args.kvd_hf_corner)
+    gains = _rough_floor_gains(args)
     viewer = None
     if args.view:
         viewer = LiveViewer(load_robot(), terrain, x_span=(0.0, DriveProfile().distance))

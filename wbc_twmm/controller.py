@@ -3,8 +3,10 @@
 One tick, every control period Ts (1 ms by default), from a :class:`~wbc_twmm.plant.Measurement`:
 
 1. velocities from pseudo-differentiators: arm motor rates from the encoders, the wheel's rate relative to the
-   body from its encoder; the body rate comes from the gyro, and the absolute wheel angle and rate are the
-   encoder's plus the body's (the wheel motor sits in the body);
+   body from its encoder; the body angle and rate come from the inclinometer and the gyro (optionally fused by
+   :class:`~wbc_twmm.observers.BodyAngleEstimator`, ``Gains.body_angle_crossover``, for an inclinometer that
+   feels the robot's acceleration), and the absolute wheel angle and rate are the encoder's plus the body's (the
+   wheel motor sits in the body);
 2. a DOB per motor (eq 21-23) for acceleration control, and an RTOB per arm joint (eq 24-25) whose known torque
    τint is the nominal rigid model's gravity + Coriolis/centrifugal torque at the measured angles;
 3. the task stack over q = (θ0, θ1, θ2, θ3) with the measured (motor-side) angles less each joint's static
@@ -39,7 +41,7 @@ from .balance import (
 )
 from .gains import Gains, designed
 from .model import BODY_ARM_JOINTS, TwmmRobot
-from .observers import DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
+from .observers import BodyAngleEstimator, DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
 from .params import ARM_JOINTS
 from .plant import Command, Measurement
 from .stack import Status, TaskStack
@@ -145,6 +147,9 @@ class WholeBodyController:
         self._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
         self._rtob = ReactionTorqueObserver.for_arm(p, g.rtob_cutoff, ts)
         self._wheel_dob = DisturbanceObserver(self._wheel_inertia, self._wheel_kt, g.dob_cutoff, ts)
+        self._attitude = (
+            BodyAngleEstimator(g.body_angle_crossover, ts, gravity=p.gravity) if g.body_angle_crossover > 0.0 else None
+        )
         self._lean = cog_lean_per_acceleration(robot, nominal)
         self._wheel = WheelStabiliser(
             g, self._radius, interaction_coefficients(robot, nominal), self._lean / self.cog_command[1]
@@ -191,12 +196,14 @@ class WholeBodyController:
             SensorFault: a non-finite sensor value (the robot should be stopped; see ``docs/controller.md``).
         """
         angles, currents = _sensor_floats(m)
+        drive = _STANDING if self.drive is None else self.drive.sample(m.t)
         theta0, rate0 = m.body_angle, m.body_rate
+        if self._attitude is not None:
+            theta0, rate0 = self._estimate_body_angle(theta0, rate0, drive[2])
         motor_rate = self._arm_rate.update_floats(angles)
         wheel_motor_rate = self._wheel_rate.update_floats([m.wheel_angle])[0]
         wheel_rate = wheel_motor_rate + rate0
         wheel_angle = m.wheel_angle + theta0
-        drive = _STANDING if self.drive is None else self.drive.sample(m.t)
         cog_target = self._set_cog_target(drive)
         tau_int = self._link_state(theta0, rate0, angles, motor_rate)
         self._config.update(self._q, self._v)
@@ -229,6 +236,14 @@ class WholeBodyController:
             stack_status=_STATUS_TEXT[solution.status],
         )
         return Command(np.array(arm_current), wheel_current)
+
+    def _estimate_body_angle(self, inclination: float, gyro_rate: float, acceleration: float) -> tuple[float, float]:
+        """(θ0, θ̇0) from :class:`~wbc_twmm.observers.BodyAngleEstimator`, started at the first tick at rest."""
+        if not self._started:
+            self._attitude.reset(inclination, gyro_rate)
+            return inclination, gyro_rate
+        felt = acceleration if self.gains.inclinometer_apparent_vertical else 0.0
+        return self._attitude.update(inclination, gyro_rate, felt)
 
     def _set_cog_target(self, drive: tuple[float, float, float, float]) -> np.ndarray:
         """The COG command of this tick, led by the drive's acceleration (x_cmd, ẋ_cmd of eq 33) [m, m/s].
@@ -302,7 +317,8 @@ class WholeBodyController:
         self._wheel.load_state_vector(state[start:])
 
     def _observers(self) -> tuple:
-        return (self._arm_rate, self._wheel_rate, self._arm_dob, self._rtob, self._wheel_dob)
+        observers = (self._arm_rate, self._wheel_rate, self._arm_dob, self._rtob, self._wheel_dob)
+        return observers if self._attitude is None else (*observers, self._attitude)
 
 
 def _sensor_floats(m: Measurement) -> tuple[list[float], list[float]]:

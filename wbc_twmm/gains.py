@@ -3,7 +3,7 @@
 Units: K_hp [1/s²], K_hv [1/s] (eq 33); K_pn [1/s²], K_vn [1/s], K_r [1/(kg·m²)] (eq 37); K_pd [1/s²],
 K_vd [1/s] (eq 40), K_vd,hf [1/s] above ω_c [rad/s] (an option beyond eq 40); K_px [rad/(s²·m)],
 K_vx [rad/(s·m)], K_ix [rad/(s³·m)] (the drive loop, an addition to the paper); K_p [1/s²], K_v [1/s] (eq 47).
-Observer cutoffs in rad/s, the control period in s.
+Observer cutoffs and the body-angle estimator's crossover in rad/s, the control period in s.
 
 Every deviation from the paper's numbers is in :func:`designed` with its reason; ``docs/results.md`` has the
 closed-loop eigenvalues that justify them.
@@ -40,6 +40,11 @@ class Gains:
         kp, kv: wheel position/velocity loop on the integrated command (eq 47).
         weights: diagonal W of the weighted pseudo-inverse over (θ0..θ3) (eq 30).
         differentiator_cutoff, dob_cutoff, rtob_cutoff: observer cutoffs.
+        body_angle_crossover: ω [rad/s] of :class:`~wbc_twmm.observers.BodyAngleEstimator`, which fuses the
+            inclinometer with the gyro (not in the paper); 0 (default): the inclinometer and the gyro are read as
+            they are, as eq 40 does.
+        inclinometer_apparent_vertical: the inclinometer is an accelerometer and reads the apparent vertical; the
+            estimator then adds back atan(ẍ_cmd/g) of the drive's commanded acceleration (needs the estimator).
         period: control period Ts.
     """
 
@@ -61,6 +66,8 @@ class Gains:
     differentiator_cutoff: float = DEFAULT_DIFFERENTIATOR_CUTOFF
     dob_cutoff: float = DEFAULT_DOB_CUTOFF
     rtob_cutoff: float = DEFAULT_RTOB_CUTOFF
+    body_angle_crossover: float = 0.0
+    inclinometer_apparent_vertical: bool = False
     period: float = 1.0e-3
 
     def __post_init__(self) -> None:
@@ -79,6 +86,10 @@ class Gains:
                 f"Gains.kvd_hf must be non-negative and Gains.kvd_hf_corner positive, got {self.kvd_hf!r} and "
                 f"{self.kvd_hf_corner!r}"
             )
+        if self.body_angle_crossover < 0.0:
+            raise ValueError(f"Gains.body_angle_crossover must be >= 0 (0: off), got {self.body_angle_crossover!r}")
+        if self.inclinometer_apparent_vertical and self.body_angle_crossover == 0.0:
+            raise ValueError("Gains.inclinometer_apparent_vertical needs the estimator: set body_angle_crossover > 0")
         if min(self.kr) < 0.0 or min(self.kpn) < 0.0 or min(self.kvn) < 0.0:
             raise ValueError("Gains.kpn, kvn and kr must be non-negative")
         if len(self.weights) != 4 or min(self.weights) <= 0.0:

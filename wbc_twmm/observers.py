@@ -1,4 +1,4 @@
-"""Discrete-time observers for acceleration control (paper Section IV, eq 21-25).
+"""Discrete-time observers for acceleration control (paper Section IV, eq 21-25), and a body-angle estimator.
 
 Three observers, each vectorised over joints (the arm: 3; the wheel motor: 1), run once per control period Ts
 with an ``update(...)`` method returning an array and an explicit ``reset(...)``. Their state is kept as Python
@@ -27,6 +27,9 @@ joint (rotor − spring − link) τload is the spring torque τs the rotor feel
 with τint = :func:`interactive_torque` (gravity + Coriolis/centrifugal of the rigid nominal model at the
 measured angles) it estimates the part of τs that the rigid model does not explain: the inertial and vibration
 torque that resonance ratio control (eq 37) feeds back.
+
+:class:`BodyAngleEstimator` (not in the paper) fuses an inclinometer with a gyro, for inclinometers that feel
+the robot's acceleration.
 
 Cutoffs are angular frequencies [rad/s] and must lie below the Nyquist frequency π/Ts.
 """
@@ -368,6 +371,78 @@ class ReactionTorqueObserver(DisturbanceObserver):
             cutoff=cutoff,
             period=period,
         )
+
+
+class BodyAngleEstimator(_Stateful):
+    """The body angle and rate from an inclinometer and a gyro: a complementary filter that learns the gyro's bias.
+
+    Not in the paper (eq 40 reads θ0 from its sensors as they are). An accelerometer-based inclinometer reads the
+    apparent vertical, tilted by atan(ẍ/g) while the robot accelerates, and the controller cannot use that reading
+    as the body angle: the wheel's absolute angle is its encoder plus θ0, so a wheel acceleration ẍ makes the wheel
+    look ẍ/g behind, and eq 47's position loop answers with R·K_p·ẍ/g more: a loop gain of R·K_p/g ≈ 18, and the
+    current saturates within 35 ms (``tests/test_controller.py``). The estimator trusts the gyro above ω and the
+    inclinometer below it:
+
+        e = θ_incl + atan2(a, g) − θ̂,   ḃ = −ω²·e,   θ̂' = (θ̇_gyro − b) + 2ζω·e,
+
+    i.e. θ̂ = (2ζωs + ω²)/(s² + 2ζωs + ω²)·θ_incl + s²/(s² + 2ζωs + ω²)·(θ̇_gyro/s): the two paths add up to one, and
+    a constant gyro bias b is learnt instead of integrated. a is the horizontal acceleration the inclinometer is
+    known to feel (the drive's commanded ẍ for an accelerometer, 0 for an angle sensor). Each tick integrates the
+    bias-corrected rate by the trapezoidal rule over the last period, then corrects with e (semi-implicit Euler).
+
+    Args:
+        crossover: ω [rad/s], below π/period.
+        period: sampling period Ts [s].
+        damping: ζ of the error dynamics (critically damped by default).
+        gravity: g [m/s²] for the apparent-vertical correction.
+
+    Raises:
+        ValueError: a non-positive crossover, period, damping or gravity, or a crossover above Nyquist.
+    """
+
+    _state_fields = ("_state",)
+
+    def __init__(
+        self, crossover: float, period: float = DEFAULT_PERIOD, damping: float = 1.0, gravity: float = 9.81
+    ) -> None:
+        self.period = _period(period)
+        self.crossover = float(_cutoff(crossover, 1, self.period)[0])
+        if not (math.isfinite(damping) and damping > 0.0 and math.isfinite(gravity) and gravity > 0.0):
+            raise ValueError(f"damping and gravity must be positive, got {damping!r} and {gravity!r}")
+        self.damping, self.gravity = float(damping), float(gravity)
+        self._gains = (2.0 * damping * self.crossover, self.crossover**2)
+        self._state = [0.0, 0.0, 0.0]  # θ̂ [rad], gyro bias b [rad/s], last corrected rate [rad/s]
+
+    @property
+    def gyro_bias(self) -> float:
+        """The gyro bias learnt so far [rad/s]."""
+        return self._state[1]
+
+    def reset(self, angle: float, rate: float = 0.0, gyro_bias: float = 0.0) -> None:
+        """Start at an angle [rad] and corrected rate [rad/s] with a known gyro bias [rad/s].
+
+        The next :meth:`update` is the sample one period later.
+        """
+        self._state = [float(angle), float(gyro_bias), float(rate)]
+
+    def update(self, inclination: float, gyro_rate: float, acceleration: float = 0.0) -> tuple[float, float]:
+        """One tick, one period after the last: (θ̂ [rad], θ̇ [rad/s]).
+
+        Args:
+            inclination: the inclinometer's reading [rad].
+            gyro_rate: the gyro's reading [rad/s].
+            acceleration: the horizontal acceleration the inclinometer feels [m/s²] (0 for an angle sensor).
+        """
+        angle, bias, previous_rate = self._state
+        k_angle, k_bias = self._gains
+        ts = self.period
+        predicted = angle + 0.5 * ts * (previous_rate + gyro_rate - bias)
+        error = inclination + math.atan2(acceleration, self.gravity) - predicted
+        bias -= ts * k_bias * error
+        angle = predicted + ts * k_angle * error
+        rate = gyro_rate - bias
+        self._state = [angle, bias, rate]
+        return angle, rate
 
 
 def interactive_torque(robot: TwmmRobot, q_body_arm: np.ndarray, v_body_arm: np.ndarray) -> np.ndarray:

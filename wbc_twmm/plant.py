@@ -90,6 +90,12 @@ class SensorParams:
         body_rate_bias: constant gyro offset [rad/s].
         current_noise: standard deviation of the current sensors [A].
         seed: random seed of the noise.
+        inclinometer_height: ``None`` (default): the inclinometer reads the body angle itself, an ideal angle
+            sensor. A height h ≥ 0 [m]: it is an accelerometer on the body, h above the axle, and reads the
+            apparent vertical, θ0 − atan2(a_x, a_z + g) with (a_x, a_z) the sensor point's acceleration, as a MEMS
+            inclinometer does (taken from the last physics step; bias and noise add on top). Driving at 0.3 m/s²
+            tilts the reading by 0.03 rad; the controller then needs
+            :class:`~wbc_twmm.observers.BodyAngleEstimator` (``Gains.body_angle_crossover``).
     """
 
     motor_encoder_resolution: float = 2.0 * math.pi / 800_000
@@ -100,6 +106,7 @@ class SensorParams:
     body_rate_bias: float = 0.0
     current_noise: float = 0.0
     seed: int = 0
+    inclinometer_height: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("motor_encoder_resolution", "wheel_encoder_resolution"):
@@ -113,6 +120,9 @@ class SensorParams:
         for name in ("body_angle_bias", "body_rate_bias"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"SensorParams.{name} must be finite")
+        h = self.inclinometer_height
+        if h is not None and not (math.isfinite(h) and h >= 0.0):
+            raise ValueError(f"SensorParams.inclinometer_height must be None or >= 0 [m], got {h!r}")
 
 
 @dataclass(frozen=True)
@@ -401,6 +411,8 @@ class Plant:
         theta0, rate0 = float(self.q[self._qb]), float(self.v[self._ib])
         wheel_rel = float(self.q[self._qw]) - theta0
         body_angle = theta0 + s.body_angle_bias
+        if s.inclinometer_height is not None:
+            body_angle -= self._apparent_vertical(theta0, rate0, s.inclinometer_height)
         body_rate = rate0 + s.body_rate_bias
         arm_currents = self._arm_current.copy()
         wheel_current = self._wheel_current
@@ -420,6 +432,15 @@ class Plant:
             arm_currents=arm_currents,
             wheel_current=float(wheel_current),
         )
+
+    def _apparent_vertical(self, theta0: float, rate0: float, height: float) -> float:
+        """Tilt of the specific force at a point ``height`` above the axle on the body [rad] (last step's acc.)."""
+        acc = self._link_acc
+        body_acc = float(acc[self._ib])
+        sin0, cos0 = math.sin(theta0), math.cos(theta0)
+        a_x = float(acc[self._ix]) + height * (body_acc * cos0 - rate0 * rate0 * sin0)
+        a_z = float(acc[self._iz]) - height * (body_acc * sin0 + rate0 * rate0 * cos0)
+        return math.atan2(a_x, a_z + self.robot.params.gravity)
 
     # -- ground truth ----------------------------------------------------------------------------------------
     @property
