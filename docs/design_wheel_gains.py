@@ -4,10 +4,12 @@ Run: python docs/design_wheel_gains.py   (about 10 s)
 For each candidate it prints the slowest non-neutral closed-loop modes s [1/s] of plant + controller linearised
 about standing still, and how many neutral modes (|z| = 1) remain.
 
-Run: python docs/design_wheel_gains.py --search   (about 1 min)
-A Nelder-Mead search over the five gains from the default, maximising the slowest decay rate below 8 rad/s (with
-a damping ratio of at least 0.45 and no unstable mode) over the nominal robot with and without RRC and the heavier
-and longer robots with RRC; it prints each improvement (decay [1/s], damping ratio, unstable?) per case.
+Run: python docs/design_wheel_gains.py --search   (about 5 min)
+A Nelder-Mead search over the five gains from the default, maximising the slowest decay rate below 8 rad/s
+(penalising damping ratios under 0.45 and unstable modes) over the nominal robot with and without RRC and the
+heavier and longer robots with RRC; it prints each improvement (decay [1/s], damping ratio, unstable?) per case.
+Started from K_pd 208, K_vd 35, K_px 20, K_vx 60, K_ix 3 (the default until the passive joint's friction was moved
+to the wheel) it ends at K_pd 80.8, K_vd 31.4, K_px 21.2, K_vx 42.6, K_ix 4.0, rounded into the default.
 """
 
 import sys
