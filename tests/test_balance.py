@@ -104,3 +104,28 @@ def test_high_frequency_body_damping_is_a_first_order_high_pass():
         Gains(kvd_hf=-1.0)
     with pytest.raises(ValueError, match="kvd_hf_corner"):
         Gains(kvd_hf_corner=0.0)
+
+
+def test_acceleration_demand_follows_the_drive_error_and_its_jerk_is_its_derivative():
+    """ẍ_dem = ẍ_cmd − K_pa·e − K_ia·∫e against the analytic integral of a known error, x⃛_dem = d/dt ẍ_dem."""
+    gains = Gains(kpa=0.8, kia=0.3)
+    drive, radius = DriveProfile(), 0.2
+    stabiliser = WheelStabiliser(gains, wheel_radius=radius, interaction=np.zeros(3))
+    ts, ticks = gains.period, 6000
+    times = ts * np.arange(ticks)
+    acceleration, jerk = np.empty(ticks), np.empty(ticks)
+    for k, t in enumerate(times):
+        command = drive.sample(t)
+        error, error_rate = 0.05 * math.sin(2.0 * t), 0.1 * math.cos(2.0 * t)  # the wheel runs ahead and behind
+        wheel_angle, wheel_rate = (command[0] + error) / radius, (command[1] + error_rate) / radius
+        demand = stabiliser.demand(wheel_angle, wheel_rate, command)
+        assert demand[:2] == command[:2]
+        integral = 0.025 * (1.0 - math.cos(2.0 * t))  # ∫e dt from 0 to t
+        assert demand[2] == pytest.approx(command[2] - 0.8 * error - 0.3 * integral, abs=2e-5)
+        acceleration[k], jerk[k] = demand[2], demand[3]
+        stabiliser.update(0.0, 0.0, wheel_angle, wheel_rate, demand, [0.0, 0.0, 0.0])  # advances ∫e
+    finite_difference = np.gradient(acceleration, ts)
+    smooth = np.abs(times - drive.start) > 1.5 * ts  # the profile's jerk jumps as it starts
+    smooth[[0, -1]] = False
+    np.testing.assert_allclose(finite_difference[smooth], jerk[smooth], atol=1e-4 * np.abs(jerk).max())
+    assert WheelStabiliser(Gains(), radius, np.zeros(3)).demand(1.0, 0.5, (0.1, 0.2, 0.3, 0.4)) == (0.1, 0.2, 0.3, 0.4)

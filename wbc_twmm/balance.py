@@ -3,8 +3,10 @@
 Driving: the robot accelerates by leaning its COG ahead of the axle. For the drive profile's acceleration ẍ_cmd the
 controller shifts the COG command by :func:`cog_lean_per_acceleration`·ẍ_cmd and the body-angle command of eq 40
 by the same lean over the COG height, and the wheel gets ẍ_cmd/R as feed-forward: along the profile every loop
-agrees. Feedback on the position error (with an integral) makes the robot arrive. (The paper does not say how
-its robot was driven over the 3.8 m.)
+agrees. Feedback on the position error (with an integral) makes the robot arrive, by two paths: into the
+acceleration itself (:meth:`WheelStabiliser.demand`, ``Gains.kpa``, ``Gains.kia``: the loops then agree on the
+corrected acceleration ẍ_dem, the COG leaning into it), and into the wheel alone (``Gains.kpx``, ``kvx``, ``kix``,
+which must first tilt the body). (The paper does not say how its robot was driven over the 3.8 m.)
 
 One tick of :class:`WheelStabiliser`:
 
@@ -171,6 +173,26 @@ class WheelStabiliser:
         self.angle_command, self.rate_command = float(state[0]), float(state[1])
         self.position_error_integral, self.body_rate_lowpass = float(state[2]), float(state[3])
 
+    def demand(
+        self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]
+    ) -> tuple[float, float, float, float]:
+        """The drive command with its acceleration corrected by the drive error: (x_cmd, ẋ_cmd, ẍ_dem, x⃛_dem).
+
+        ẍ_dem = ẍ_cmd − K_pa·e − K_ia·∫e dt with e = x − x_cmd, and x⃛_dem = x⃛_cmd − K_pa·ė − K_ia·e its time
+        derivative (the controller leads the COG and body-angle commands with it). The integral is the one
+        :meth:`drive_feedback` advances; this call only reads it.
+
+        Args:
+            wheel_angle: absolute θw [rad].
+            wheel_rate: absolute θ̇w [rad/s].
+            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
+        """
+        g, radius = self.gains, self.radius
+        x_cmd, v_cmd, acceleration, jerk = drive
+        error, rate = radius * wheel_angle - x_cmd, radius * wheel_rate - v_cmd
+        integral = self.position_error_integral
+        return x_cmd, v_cmd, acceleration - g.kpa * error - g.kia * integral, jerk - g.kpa * rate - g.kia * error
+
     def drive_feedback(self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]) -> float:
         """Wheel acceleration feedback on the drive error [rad/s²], x = R·θw; advances the error's integral.
 
@@ -206,7 +228,8 @@ class WheelStabiliser:
             body_rate: θ̇0 [rad/s] (gyro).
             wheel_angle: absolute θw [rad].
             wheel_rate: absolute θ̇w [rad/s].
-            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
+            drive: (x_cmd [m], ẋ_cmd [m/s], ẍ [m/s²], x⃛ [m/s³]): the drive profile's command, or its
+                :meth:`demand`.
             arm_acceleration: the arm's acceleration references (θ̈1..θ̈3) [rad/s²] of this tick.
         """
         kpd, kvd, kp, kv, period = self._gains

@@ -16,7 +16,8 @@ One tick, every control period Ts (1 ms by default), from a :class:`~wbc_twmm.pl
    (eq 29's projection) or ``"qp"`` (eq 31 as a QP hierarchy, the stack's ``"qp-paper"``, with the motor
    current limits as acceleration bounds: with no bound active it is eq 31's solution). The passive joint's
    row of the solution is not realised: its acceleration is what the wheel makes of it;
-4. the wheel stabiliser (eq 38-47, :mod:`wbc_twmm.balance`) gives the wheel's acceleration reference; its
+4. the wheel stabiliser (eq 38-47, :mod:`wbc_twmm.balance`) gives the wheel's acceleration reference (the drive
+   error, fed into the commanded acceleration, also leads the COG command of step 3); its
    odometry is x = r·θw with the loaded rolling radius r = R − M·g/k of the nominal model (with R, the 0.6%
    odometry error leaves the robot 2.2 cm short of a 3.8 m drive, see ``docs/controller.md``);
 5. acceleration control: current = (Mn·q̈ref + τ̂dis)/Ktn per motor, saturated at the current limit.
@@ -183,7 +184,8 @@ class WholeBodyController:
         self._stiffness_floats = self._stiffness.tolist()
         self._cog_x, self._cog_z = self.cog_command.tolist()
         self._cog_target = self.cog_command
-        self._cog_drive_terms: tuple[float, float] | None = None  # (ẍ_cmd, x⃛_cmd) of the COG task's target
+        self._cog_drive_terms: tuple[float, float] | None = None  # (ẍ, x⃛) of the COG task's target
+        self._demands_acceleration = g.kpa != 0.0 or g.kia != 0.0
         self._tau_int_calibration = [0.0, 0.0, 0.0]  # static τint error found at the first tick (see _start)
         self._started = False
         self.last: ControllerState | None = None
@@ -204,6 +206,8 @@ class WholeBodyController:
         wheel_motor_rate = self._wheel_rate.update_floats([m.wheel_angle])[0]
         wheel_rate = wheel_motor_rate + rate0
         wheel_angle = m.wheel_angle + theta0
+        if self._demands_acceleration:
+            drive = self._wheel.demand(wheel_angle, wheel_rate, drive)
         cog_target = self._set_cog_target(drive)
         tau_int = self._link_state(theta0, rate0, angles, motor_rate)
         self._config.update(self._q, self._v)
@@ -248,7 +252,9 @@ class WholeBodyController:
     def _set_cog_target(self, drive: tuple[float, float, float, float]) -> np.ndarray:
         """The COG command of this tick, led by the drive's acceleration (x_cmd, ẋ_cmd of eq 33) [m, m/s].
 
-        The task's target is replaced only when the drive's acceleration or jerk changed (standing, or cruising).
+        ``drive`` is the profile's command or, with ``Gains.kpa``/``kia``, its demand
+        (:meth:`~wbc_twmm.balance.WheelStabiliser.demand`). The task's target is replaced only when the
+        acceleration or jerk changed (standing or cruising without the demand's feedback).
         The returned array is never modified afterwards (a snapshot for :class:`ControllerState`).
         """
         terms = (drive[2], drive[3])

@@ -2,7 +2,8 @@
 
 Units: K_hp [1/s²], K_hv [1/s] (eq 33); K_pn [1/s²], K_vn [1/s], K_r [1/(kg·m²)] (eq 37); K_pd [1/s²],
 K_vd [1/s] (eq 40), K_vd,hf [1/s] above ω_c [rad/s] (an option beyond eq 40); K_px [rad/(s²·m)],
-K_vx [rad/(s·m)], K_ix [rad/(s³·m)] (the drive loop, an addition to the paper); K_p [1/s²], K_v [1/s] (eq 47).
+K_vx [rad/(s·m)], K_ix [rad/(s³·m)] (the drive loop's wheel feedback), K_pa [1/s²], K_ia [1/s³] (its acceleration
+demand; the drive loop is an addition to the paper); K_p [1/s²], K_v [1/s] (eq 47).
 Observer cutoffs and the body-angle estimator's crossover in rad/s, the control period in s.
 
 Every deviation from the paper's numbers is in :func:`designed` with its reason; ``docs/results.md`` has the
@@ -37,6 +38,11 @@ class Gains:
         kix: integral of the drive-position error [rad/(s³·m)]. The COG task can hold the COG over the axle with
             the body tilted, so a tilt and a position error can cancel in the wheel law and persist; the
             integral removes the position error (the arm then holds a slightly tilted body).
+        kpa, kia: feedback of the drive error into the acceleration the robot is asked for,
+            ẍ_dem = ẍ_cmd − K_pa·(x − x_cmd) − K_ia·∫(x − x_cmd)dt (not in the paper; zero disables it). The COG
+            lean, the body-angle command and the wheel's feed-forward all follow ẍ_dem (:mod:`wbc_twmm.balance`),
+            so a robot behind its command leans into the correction instead of waiting for the wheel feedback to
+            tilt it, and a misjudged lean per acceleration (the longer robot's) is corrected at the source.
         kp, kv: wheel position/velocity loop on the integrated command (eq 47).
         weights: diagonal W of the weighted pseudo-inverse over (θ0..θ3) (eq 30).
         differentiator_cutoff, dob_cutoff, rtob_cutoff: observer cutoffs.
@@ -60,6 +66,8 @@ class Gains:
     kpx: float = 0.0
     kvx: float = 0.0
     kix: float = 0.0
+    kpa: float = 0.0
+    kia: float = 0.0
     kp: float = 900.0
     kv: float = 48.0
     weights: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
