@@ -133,15 +133,10 @@ def test_rough_floor_stays_up_with_rrc(runs, plant):
     assert m["max_tilt"] < 0.3
 
 
-LONGER_OVERSHOOT = (
-    "measured: the longer robot is 2.1 cm past 3.8 m at 16 s (within 2 cm from 16.4 s on): its body leans by the "
-    "nominal model's 0.321 rad per m/s² where it needs 0.229, it trails its profile by 18 cm when the drive ends, "
-    "and its slowest mode (-0.32 ± 0.20j 1/s) overshoots by up to 2.4 cm (docs/results.md)"
-)
-
-
-@pytest.mark.parametrize("plant", ["nominal", "heavier", _xfail("longer", LONGER_OVERSHOOT)])
+@pytest.mark.parametrize("plant", PLANTS)
 def test_rough_floor_ends_within_2_cm_with_rrc(runs, plant):
+    """The longer robot's body leans by the nominal model's 0.321 rad per m/s² where it needs 0.229: the drive
+    error fed into the commanded acceleration (Gains.kpa, kia) corrects it (wheel feedback alone: 2.1 cm past)."""
     assert abs(metrics(runs(plant, True))["distance"] - 3.8) < 0.02
 
 
@@ -190,8 +185,8 @@ NOT_SLOWER = (
 @pytest.mark.parametrize(
     "plant",
     [
-        _xfail("nominal", NOT_SLOWER.format("0.10", "12.16 vs 12.06 s")),
-        _xfail("heavier", NOT_SLOWER.format("0.33", "11.87 vs 11.54 s")),
+        _xfail("nominal", NOT_SLOWER.format("0.03", "10.48 vs 10.44 s")),
+        _xfail("heavier", NOT_SLOWER.format("0.05", "10.65 vs 10.61 s")),
         "longer",
     ],
 )
@@ -200,8 +195,8 @@ def test_rrc_wheel_response_is_not_slower(runs, plant):
 
 
 RTOB_LONGER = (
-    "measured: 12.8% on the longer robot: the nominal τint (links 50% shorter than the plant's) errs most while "
-    "the body leans during the drive (joint 1: RMS 0.44 N·m from 1 to 9 s, 0.06 N·m after; docs/controller.md)"
+    "measured: 10.1% on the longer robot: the nominal τint (links 50% shorter than the plant's) errs most while "
+    "the body leans during the drive (joint 1: RMS 0.34 N·m from 1 to 9 s, 0.08 N·m after; docs/controller.md)"
 )
 
 
@@ -218,7 +213,7 @@ VIBRATION = (
 
 
 @pytest.mark.parametrize(
-    "plant", [_xfail("nominal", VIBRATION.format("z", 37)), _xfail("heavier", VIBRATION.format("z", 37)), "longer"]
+    "plant", [_xfail("nominal", VIBRATION.format("z", 40)), _xfail("heavier", VIBRATION.format("z", 42)), "longer"]
 )
 def test_rrc_halves_vertical_vibration(runs, plant):
     with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))
@@ -226,7 +221,7 @@ def test_rrc_halves_vertical_vibration(runs, plant):
 
 
 @pytest.mark.parametrize(
-    "plant", [_xfail("nominal", VIBRATION.format("x", 12)), _xfail("heavier", VIBRATION.format("x", 13)), "longer"]
+    "plant", [_xfail("nominal", VIBRATION.format("x", 15)), _xfail("heavier", VIBRATION.format("x", 18)), "longer"]
 )
 def test_rrc_halves_horizontal_vibration(runs, plant):
     with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))
@@ -303,7 +298,7 @@ def test_flat_floor_drive_ends_within_2_cm():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rrc_lowers_the_vibration_on_other_floors(seed):
-    """RRC's benefit is not a property of the default plate layout (ten random floors: x 8-16%, z 29-38%)."""
+    """RRC's benefit is not a property of the default plate layout (ten random floors: x 9-17%, z 30-39%)."""
     floor = random_rough_floor(seed)
     with_rrc, without = metrics(rough_floor(True, floor)), metrics(rough_floor(False, floor))
     assert with_rrc["vibration_x"] < without["vibration_x"]

@@ -14,8 +14,8 @@ loop saturates its currents, and the saturation hides the instability from the d
 The certificate describes small motions about standing still. There the passive joint's regularised Coulomb
 friction (0.2 N·m over 0.01 rad/s, between body and wheel) linearises to a 20 N·m·s/rad damper between the two,
 in parallel with the wheel motor; while the robot drives it is a ±0.2 N·m torque, which the wheel's DOB takes out.
-The drive modes hardly depend on it (default gains, slowest −0.535 ± 0.22j s⁻¹ with the Coulomb term and
-−0.533 ± 0.22j s⁻¹ without), the modes of the arm do (with RRC −3.8 ± 26.1j s⁻¹ with it, −4.3 ± 11.6j s⁻¹
+The drive modes hardly depend on it (default gains, slowest −0.540 ± 1.03j s⁻¹ with the Coulomb term and
+−0.541 ± 1.03j s⁻¹ without), the modes of the arm do (with RRC −4.0 ± 26.9j s⁻¹ with it, −4.3 ± 11.6j s⁻¹
 without); pass a plant without the Coulomb term as ``plant_robot`` to see the sliding regime.
 """
 

@@ -132,17 +132,21 @@ def table_vii() -> Gains:
     )
 
 
-WHEEL_GAINS = {"kpd": 81.0, "kvd": 31.5, "kpx": 21.0, "kvx": 42.5, "kix": 4.0}
-"""K_pd [1/s²], K_vd [1/s], K_px, K_vx, K_ix (drive loop) of the default controller.
+WHEEL_GAINS = {"kpd": 81.0, "kvd": 35.0, "kpx": 15.5, "kvx": 43.0, "kix": 4.7, "kpa": 0.55, "kia": 0.16}
+"""K_pd [1/s²], K_vd [1/s], the drive loop's wheel feedback K_px, K_vx, K_ix and acceleration demand K_pa, K_ia.
 
 Chosen with the closed-loop certificate (:mod:`wbc_twmm.certificate`: plant + observers + task stack + wheel loop
 linearised through the real step functions): ``python docs/design_wheel_gains.py --search`` maximises the slowest
-decay rate below 8 rad/s (penalising damping ratios under 0.45) over the nominal robot with and without RRC and
-the heavier and longer robots with RRC, and lands here (rounded; slowest modes −0.53 ± 0.22j, −0.47 ± 0.20j,
-−0.55 ± 0.25j and −0.32 ± 0.20j s⁻¹; the longer robot's 6.4 rad/s mode keeps ζ = 0.19). Its K_pd comes out at
-Table VI's 80. A pole placement on the body + drive model with the arm held
-(:func:`wbc_twmm.wheel.linearise_passive_joint`) does not transfer: the COG task moves the arm to hold the COG over
-the axle, which takes most of the gravity instability out of the body, leaves a neutral tilt, and reverses the
+decay rate below 8 rad/s of the slowest case over the nominal and heavier robots with and without RRC and the
+longer robot with RRC (penalising damping ratios under 0.45, and any mode slower than 0.2 s⁻¹, which keeps the
+baseline's arm damping), and lands here (rounded; slowest modes −0.54 ± 1.03j / −0.57 s⁻¹ nominal with / without
+RRC, −0.52 / −0.57 heavier, −0.51 ± 0.25j longer; the longer robot's 6.3 rad/s mode keeps ζ = 0.20). Its K_pd
+comes out at Table VI's 80. Both paths are needed: without the acceleration demand (K_pa = K_ia = 0) the same wheel
+gains leave the drive loop at −0.17 ± 0.36j s⁻¹, the demand without the wheel feedback is unstable
+(+0.13 ± 0.78j), and the best wheel feedback alone reaches −0.53 nominal but −0.32 s⁻¹ on the longer robot, whose
+lean per acceleration the nominal model misjudges. A pole placement on the body + drive model with the arm
+held (:func:`wbc_twmm.wheel.linearise_passive_joint`) does not transfer: the COG task moves the arm to hold the COG
+over the axle, which takes most of the gravity instability out of the body, leaves a neutral tilt, and reverses the
 sign that position feedback needs (``docs/controller.md``).
 """
 
