@@ -119,7 +119,7 @@ def breakdown(method: str, measurements: list[Measurement]) -> dict[str, float]:
         "RRC set_reaction_torque": [(c._rrc_task, "set_reaction_torque")],
         "current bounds (qp)": [(c, "_set_current_bounds")],
         "TaskStack.solve": [(c._stack, "solve")],
-        "wheel stabiliser": [(c._wheel, "update")],
+        "wheel stabiliser": [(c._wheel, "demand"), (c._wheel, "update")],
     }
     for name, targets in wrapped.items():
         for obj, attr in targets:
