@@ -187,11 +187,17 @@ class WheelStabiliser:
             wheel_rate: absolute θ̇w [rad/s].
             drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
         """
-        g, radius = self.gains, self.radius
+        g = self.gains
         x_cmd, v_cmd, acceleration, jerk = drive
-        error, rate = radius * wheel_angle - x_cmd, radius * wheel_rate - v_cmd
+        error, rate = self._drive_error(wheel_angle, wheel_rate, drive)
         integral = self.position_error_integral
         return x_cmd, v_cmd, acceleration - g.kpa * error - g.kia * integral, jerk - g.kpa * rate - g.kia * error
+
+    def _drive_error(
+        self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]
+    ) -> tuple[float, float]:
+        """(x − x_cmd [m], ẋ − ẋ_cmd [m/s]) with x = radius·θw."""
+        return self.radius * wheel_angle - drive[0], self.radius * wheel_rate - drive[1]
 
     def drive_feedback(self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]) -> float:
         """Wheel acceleration feedback on the drive error [rad/s²], x = R·θw; advances the error's integral.
@@ -206,11 +212,10 @@ class WheelStabiliser:
             wheel_rate: absolute θ̇w [rad/s].
             drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
         """
-        g, radius = self.gains, self.radius
-        x_cmd, v_cmd, _, _ = drive
-        error = radius * wheel_angle - x_cmd
+        g = self.gains
+        error, rate = self._drive_error(wheel_angle, wheel_rate, drive)
         self.position_error_integral += g.period * error
-        return g.kpx * error + g.kvx * (radius * wheel_rate - v_cmd) + g.kix * self.position_error_integral
+        return g.kpx * error + g.kvx * rate + g.kix * self.position_error_integral
 
     def update(
         self,
