@@ -177,8 +177,9 @@ def _arrival(m):
 
 
 NOT_SLOWER = (
-    "measured: with RRC the robot is within 2 cm for good {} s after the baseline ({}): both runs follow nearly "
-    "the same drive, and the arrival time marks when the small overshoot settles (docs/results.md)"
+    "measured: with RRC the robot is within 2 cm for good {} s after the baseline ({}): RRC on joint 1 also feeds "
+    "back the arm's inertial reaction to the plates' shaking of the body, which costs a little wheel tracking (on "
+    "a flat floor RRC arrives earlier; docs/results.md)"
 )
 
 
