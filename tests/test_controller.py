@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from wbc_twmm import load_robot
+from wbc_twmm.balance import DriveProfile
 from wbc_twmm.certificate import UnstableGainsWarning, closed_loop_eigenvalues
 from wbc_twmm.controller import SensorFault, WholeBodyController
 from wbc_twmm.gains import designed, table_vi, table_vii
@@ -295,6 +296,27 @@ def test_flat_floor_drive_ends_within_2_cm():
     """Without plates to jostle it the drive ends within 2 cm as well (it did not while the passive joint's
     friction acted against the axle frame: 5.9 cm short, docs/controller.md)."""
     assert abs(metrics(rough_floor(plates=flat_floor()))["distance"] - 3.8) < 0.02
+
+
+def test_backward_drive_ends_within_2_cm():
+    """Driving backwards the lean, the demand and the wheel feedback change sign together (2 m in 4 s: the
+    drive loop with wheel feedback alone ended 3.2 cm past the goal)."""
+    log = rough_floor(plates=flat_floor(), drive=DriveProfile(distance=-2.0, duration=4.0), duration=10.0)
+    assert log.status == "completed"
+    assert abs(log["x_wheel"][-1] + 2.0) < 0.02
+    t, tilt = log["t"], log["theta_body"]
+    assert np.min(tilt[t < 3.0]) < -0.1  # accelerating backwards, the body leans back (+θ0 tilts toward +x)
+    assert np.max(tilt[t > 3.0]) > 0.1  # and forward to brake
+
+
+def test_a_pushed_robot_recovers_and_returns_to_its_place():
+    """A 1 rad/s push on the body, standing: the wheel catches it, and the position integrals bring the robot back."""
+    plant = Plant(load_robot(), terrain=flat_floor())
+    plant.reset(v_body_arm=np.array([1.0, 0.0, 0.0, 0.0]))
+    log = simulate(plant, WholeBodyController(NOMINAL), 20.0)
+    assert log.status == "completed"
+    assert np.max(np.abs(log["x_wheel"])) > 0.05  # it had to roll to catch the body
+    assert abs(log["x_wheel"][-1]) < 0.02 and abs(log["theta_body"][-1]) < 0.01
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
