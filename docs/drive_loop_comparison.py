@@ -13,6 +13,7 @@ before and after its acceleration demand") quotes this script's output. The long
 from dataclasses import replace
 
 from wbc_twmm import load_robot
+from wbc_twmm.cli import compare_rrc
 from wbc_twmm.gains import designed
 from wbc_twmm.params import heavier, longer, nominal
 from wbc_twmm.scenarios import metrics, rough_floor
@@ -33,11 +34,10 @@ def main() -> None:
     for loop, gains in loops.items():
         for plant, params in PLANTS.items():
             on, off = (metrics(rough_floor(rrc, plant_params=params(), gains=gains)) for rrc in (True, False))
-            red_x = 1.0 - on["vibration_x"] / off["vibration_x"]
-            red_z = 1.0 - on["vibration_z"] / off["vibration_z"]
+            reduction = compare_rrc(on, off)["vibration_reduction_percent"]
             print(
                 f"{loop:<22} {plant:<8} {on['vibration_x'] * 1e3:11.3f} /{off['vibration_x'] * 1e3:7.3f}     "
-                f"{red_x:4.0%} / {red_z:3.0%} {on['distance']:11.3f} /{off['distance']:7.3f}"
+                f"{reduction['x']:3.0f}% / {reduction['z']:2.0f}% {on['distance']:11.3f} /{off['distance']:7.3f}"
                 f" {on['arrival_time']:13.2f} /{off['arrival_time']:6.2f} {on['rtob_error']:6.1%}"
             )
 

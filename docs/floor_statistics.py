@@ -18,6 +18,7 @@ import numpy as np
 
 from wbc_twmm import load_robot
 from wbc_twmm.certificate import UnstableGainsWarning
+from wbc_twmm.cli import compare_rrc
 from wbc_twmm.gains import designed
 from wbc_twmm.params import heavier, longer, nominal
 from wbc_twmm.scenarios import metrics, rough_floor
@@ -48,11 +49,11 @@ def main() -> None:
             warnings.simplefilter("ignore", UnstableGainsWarning)  # the certificate is printed elsewhere
             runs = {rrc: metrics(rough_floor(rrc, terrain, PLANTS[args.plant](), gains=gains)) for rrc in (True, False)}
         on, off = runs[True], runs[False]
-        red_x = 1.0 - on["vibration_x"] / off["vibration_x"]
-        red_z = 1.0 - on["vibration_z"] / off["vibration_z"]
+        reduction = compare_rrc(on, off)["vibration_reduction_percent"]
+        red_x, red_z = reduction["x"], reduction["z"]
         print(
-            f"{label:<10} {on['vibration_x'] * 1e3:11.3f} /{off['vibration_x'] * 1e3:7.3f}      {red_x:6.0%}"
-            f" {on['vibration_z'] * 1e3:11.3f} /{off['vibration_z'] * 1e3:7.3f}      {red_z:6.0%}"
+            f"{label:<10} {on['vibration_x'] * 1e3:11.3f} /{off['vibration_x'] * 1e3:7.3f}      {red_x:5.0f}%"
+            f" {on['vibration_z'] * 1e3:11.3f} /{off['vibration_z'] * 1e3:7.3f}      {red_z:5.0f}%"
             f" {on['distance']:11.3f} /{off['distance']:7.3f}"
         )
         if label.startswith("random"):
@@ -61,8 +62,8 @@ def main() -> None:
         rows = np.array(random_rows)
         summaries = (
             ("vibration x with RRC", 0, 1e3, "mm", 3),
-            ("reduction x", 1, 100, "%", 0),
-            ("reduction z", 2, 100, "%", 0),
+            ("reduction x", 1, 1, "%", 0),
+            ("reduction z", 2, 1, "%", 0),
             ("final position", 3, 1, "m", 3),
         )
         for name, column, scale, unit, digits in summaries:
