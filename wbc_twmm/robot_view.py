@@ -1,0 +1,298 @@
+"""Meshcat view of any Pinocchio robot: live, with a server on 127.0.0.1, and as a self-contained replay page.
+
+Usage::
+
+    robot = load_example_robot("talos")                       # wbc_twmm.tasks.robots: model + visual_model + q0
+    with RobotView(robot.model, robot.visual_model, markers=("com",)) as view:   # prints nothing; see view.url
+        view.maybe_display(t, q, markers={"com": com_position})                 # ~30 frames per simulated second
+    save_replay_page("out/x/replay.html", robot.model, robot.visual_model, t_log, q_log, markers={"com": com_log})
+
+The robot is drawn by Pinocchio's own ``pinocchio.visualize.MeshcatVisualizer`` from the visual geometry model
+(meshes and primitives of the URDF). Markers are small spheres at world positions [m] (e.g. the centre of mass or a
+target), one colour each. The live server is the two-wheel viewer's loopback-bound Meshcat server process
+(:mod:`wbc_twmm.viewer`: web and ZeroMQ on 127.0.0.1 only, its own process group, stopped on close, at exit, on
+SIGTERM, and by itself when orphaned). The replay page is built without any server, in memory, and plays offline.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+import zmq
+from meshcat.animation import Animation
+from pinocchio.visualize import MeshcatVisualizer
+
+from .logs import atomic_write_text
+from .viewer import (
+    _OPEN_VIEWERS,
+    DEFAULT_FPS,
+    _install_hooks,
+    _OfflineWindow,
+    _read_server_urls,
+    _stop_process_group,
+    frame_indices,
+)
+
+__all__ = ["MARKER_COLORS", "RobotView", "replay_page", "save_replay_page"]
+
+MARKER_COLORS = ((0.1, 0.75, 0.2, 1.0), (0.85, 0.1, 0.85, 0.6), (0.1, 0.4, 0.9, 0.8), (0.95, 0.55, 0.05, 0.8))
+"""RGBA colours of the markers, in the order they are named (then repeated)."""
+
+MARKER_RADIUS = 0.025
+"""Radius of a marker sphere [m]."""
+
+_ROBOT_NODE = "robot"
+_MARKER_NODE = "markers"
+_REPLY_TIMEOUT_MS = 5000
+
+
+class _Scene:
+    """The robot (Pinocchio's Meshcat visualizer) and the marker spheres, drawn into one meshcat.Visualizer."""
+
+    def __init__(self, model: pin.Model, visual_model: pin.GeometryModel, markers: Sequence[str]) -> None:
+        if not isinstance(model, pin.Model):
+            raise TypeError(f"model must be a pinocchio.Model, got {type(model).__name__}")
+        if not isinstance(visual_model, pin.GeometryModel):
+            raise TypeError(f"visual_model must be a pinocchio.GeometryModel, got {type(visual_model).__name__}")
+        markers = (markers,) if isinstance(markers, str) else tuple(markers)
+        if len(set(markers)) != len(markers) or not all(isinstance(m, str) and m for m in markers):
+            raise ValueError(f"markers must be distinct non-empty names, got {markers!r}")
+        self.model = model
+        self.nq = model.nq
+        self.markers = markers
+        self._viz = MeshcatVisualizer(model, None, visual_model)
+
+    def load(self, vis: meshcat.Visualizer) -> None:
+        viz = self._viz
+        viz.initViewer(viewer=vis)
+        viz.loadViewerModel(rootNodeName=_ROBOT_NODE)
+        for k, name in enumerate(self.markers):
+            rgba = MARKER_COLORS[k % len(MARKER_COLORS)]
+            color = int(255 * rgba[0]) << 16 | int(255 * rgba[1]) << 8 | int(255 * rgba[2])
+            material = mg.MeshLambertMaterial(color=color, opacity=rgba[3], transparent=rgba[3] < 1.0)
+            vis[f"{_MARKER_NODE}/{name}"].set_object(mg.Sphere(MARKER_RADIUS), material)
+            vis[f"{_MARKER_NODE}/{name}"].set_property("visible", False)
+
+    def check(self, q: Any, markers: Mapping[str, Any] | None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be a finite array of shape ({self.nq},), got shape {q.shape}")
+        points = {}
+        for name, value in (markers or {}).items():
+            if name not in self.markers:
+                raise ValueError(f"markers: unknown marker {name!r} (declared: {list(self.markers)})")
+            p = np.asarray(value, dtype=float)
+            if p.shape != (3,) or not np.all(np.isfinite(p)):
+                raise ValueError(f"markers[{name!r}] must be a finite world position of shape (3,) [m], got {value!r}")
+            points[name] = p
+        return q, points
+
+    def draw(self, target: Any, q: np.ndarray, points: Mapping[str, np.ndarray]) -> None:
+        """Place the robot at ``q`` and the markers, in ``target`` (a visualizer or an animation frame)."""
+        viz = self._viz
+        viewer = viz.viewer
+        viz.viewer = target  # Pinocchio's placement code (mesh scales included) writes into the target
+        try:
+            viz.display(q)
+        finally:
+            viz.viewer = viewer
+        for name, p in points.items():
+            T = np.eye(4)
+            T[:3, 3] = p
+            target[f"{_MARKER_NODE}/{name}"].set_transform(T)
+
+
+def replay_page(
+    model: pin.Model,
+    visual_model: pin.GeometryModel,
+    t: Any,
+    q: Any,
+    *,
+    markers: Mapping[str, Any] | None = None,
+    fps: float = DEFAULT_FPS,
+) -> str:
+    """A self-contained HTML page (Meshcat, plays offline, fetches nothing) that animates a run of any robot.
+
+    Args:
+        model: the Pinocchio model.
+        visual_model: its visual geometry (e.g. ``load_example_robot(name).visual_model``).
+        t: (N,) sample times [s], non-decreasing.
+        q: (N, nq) configurations.
+        markers: name → (N, 3) world positions [m] drawn as spheres (e.g. the centre of mass and its target).
+        fps: at most this many frames per second of run time are kept (samples are not interpolated).
+
+    Returns:
+        The HTML document.
+
+    Raises:
+        ValueError: naming the field, for mismatched shapes or non-finite values.
+    """
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise ValueError("t must be a non-empty, finite, non-decreasing 1-D array [s]")
+    if q.shape != (t.size, model.nq):
+        raise ValueError(f"q must have shape ({t.size}, {model.nq}), got {q.shape}")
+    tracks = {name: np.asarray(value, dtype=float) for name, value in (markers or {}).items()}
+    for name, value in tracks.items():
+        if value.shape != (t.size, 3):
+            raise ValueError(f"markers[{name!r}] must have shape ({t.size}, 3), got {value.shape}")
+    scene = _Scene(model, visual_model, tuple(tracks))
+    vis = meshcat.Visualizer(window=_OfflineWindow())
+    scene.load(vis)
+
+    def sample(i: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        return scene.check(q[i], {name: value[i] for name, value in tracks.items()})
+
+    scene.draw(vis, *sample(0))  # the pose before playing (and the meshes' scales, which animations keep)
+    for name in tracks:
+        vis[f"{_MARKER_NODE}/{name}"].set_property("visible", True)
+    animation = Animation(default_framerate=fps)
+    for i in frame_indices(t, fps):
+        with animation.at_frame(vis, float((t[i] - t[0]) * fps)) as frame:  # key times in frames of the clip
+            scene.draw(frame, *sample(int(i)))
+    vis.set_animation(animation, play=True, repetitions=1)
+    return vis.static_html()
+
+
+def save_replay_page(
+    path: str | Path, model: pin.Model, visual_model: pin.GeometryModel, t: Any, q: Any, **kwargs: Any
+) -> Path:
+    """Write :func:`replay_page` to ``path`` atomically (``wbc_twmm.logs.atomic_write_text``); returns the path."""
+    return atomic_write_text(path, replay_page(model, visual_model, t, q, **kwargs))
+
+
+class RobotView:
+    """Live Meshcat view of any robot, with its own Meshcat server bound to 127.0.0.1.
+
+    The server is :func:`wbc_twmm.viewer._serve_on_loopback` in a subprocess of its own process group; it is
+    stopped by :meth:`close`, by leaving the ``with`` block, at interpreter exit and on SIGTERM (the two-wheel
+    viewer's hooks), and stops itself within 0.5 s if this process is killed outright.
+
+    Args:
+        model: the Pinocchio model.
+        visual_model: its visual geometry.
+        markers: names of the marker spheres that :meth:`display` may place (hidden until given a position).
+        fps: frame rate of :meth:`maybe_display`, in simulated time [1/s].
+
+    Attributes:
+        url: the page to open in a browser (``http://127.0.0.1:<port>/static/``).
+        server_pid: process id of the server (it leads its own process group).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        visual_model: pin.GeometryModel,
+        *,
+        markers: Sequence[str] = (),
+        fps: float = DEFAULT_FPS,
+    ) -> None:
+        if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0.0):
+            raise ValueError(f"fps must be positive and finite, got {fps!r}")
+        self._scene = _Scene(model, visual_model, markers)
+        self._fps = float(fps)
+        self._t0 = 0.0
+        self._last_t: float | None = None
+        self._next_t = 0.0
+        self._visible = dict.fromkeys(self._scene.markers, False)
+        _install_hooks()
+        self._stderr = tempfile.TemporaryFile()
+        code = f"from wbc_twmm.viewer import _serve_on_loopback; _serve_on_loopback({os.getpid()})"
+        self._proc: subprocess.Popen | None = subprocess.Popen(
+            [sys.executable, "-c", code],
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
+        _OPEN_VIEWERS.add(self)  # closed by the viewer's atexit and SIGTERM hooks like a LiveViewer
+        try:
+            zmq_url, self.url = _read_server_urls(self._proc, self._stderr)
+            self._proc.stdout.close()
+            self.server_pid = self._proc.pid
+            self._vis = meshcat.Visualizer(zmq_url=zmq_url)
+            socket = self._vis.window.zmq_socket
+            socket.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)
+            socket.setsockopt(zmq.SNDTIMEO, _REPLY_TIMEOUT_MS)
+            socket.setsockopt(zmq.LINGER, 0)
+            self._vis.delete()
+            self._scene.load(self._vis)
+            self.display(pin.neutral(model))
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def is_open(self) -> bool:
+        """True until :meth:`close`."""
+        return self._proc is not None
+
+    def display(self, q: Any, markers: Mapping[str, Any] | None = None) -> None:
+        """Show configuration ``q`` (nq,) and the given markers (name → world position (3,) [m]); others hidden.
+
+        Costs about 1 ms per moving body (a local ZeroMQ round trip each): use :meth:`maybe_display` in a loop.
+
+        Raises:
+            ValueError: bad ``q`` or marker; RuntimeError: the view is closed or its server does not answer.
+        """
+        if self._proc is None:
+            raise RuntimeError("the robot view is closed")
+        q, points = self._scene.check(q, markers)
+        try:
+            for name, shown in self._visible.items():
+                if (name in points) != shown:
+                    self._visible[name] = name in points
+                    self._vis[f"{_MARKER_NODE}/{name}"].set_property("visible", name in points)
+            self._scene.draw(self._vis, q, points)
+        except zmq.Again as err:
+            raise RuntimeError(f"the meshcat server (pid {self.server_pid}) does not answer") from err
+
+    def maybe_display(self, t: float, q: Any, markers: Mapping[str, Any] | None = None) -> bool:
+        """:meth:`display` for the first sample at or after each frame time t0 + k/fps of simulated time [s].
+
+        Returns:
+            Whether a frame was sent.
+        """
+        if self._last_t is not None and self._last_t <= t < self._next_t:
+            return False
+        if self._last_t is None or t < self._last_t:
+            self._t0 = t
+        self.display(q, markers)
+        self._last_t = t
+        self._next_t = self._t0 + (math.floor((t - self._t0) * self._fps + 1e-9) + 1) / self._fps
+        return True
+
+    def close(self) -> None:
+        """Stop the server (its whole process group) and release the connection. Safe to call twice."""
+        proc, self._proc = self._proc, None
+        _OPEN_VIEWERS.discard(self)
+        vis = getattr(self, "_vis", None)
+        if vis is not None:
+            vis.window.zmq_socket.close(linger=0)
+        if proc is not None:
+            _stop_process_group(proc)
+            if proc.stdout is not None and not proc.stdout.closed:
+                proc.stdout.close()
+        self._stderr.close()
+
+    def __enter__(self) -> RobotView:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        if getattr(self, "_proc", None) is not None:
+            self.close()
