@@ -16,7 +16,7 @@ from .configuration import Configuration, StaleStateError
 from .joint_tasks import JointDampingTask, PostureTask, ResonanceRatioTask
 from .joints import JointSubset
 from .limits import Dynamics, JointLimits
-from .robots import example_robot_data_share, load_panda
+from .robots import ExampleRobot, example_robot_data_share, example_robots, load_example_robot, load_panda
 
 __all__ = [
     "CoMTask",
@@ -31,6 +31,9 @@ __all__ = [
     "StaleStateError",
     "Task",
     "TaskTargetError",
+    "ExampleRobot",
     "example_robot_data_share",
+    "example_robots",
+    "load_example_robot",
     "load_panda",
 ]
