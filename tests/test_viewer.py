@@ -238,8 +238,11 @@ def robot_pixels(image: np.ndarray) -> dict[str, np.ndarray]:
 def test_replay_draws_the_robot_in_headless_chromium(tmp_path):
     browser = find_chromium()
     if browser is None:
+        reason = "no chromium/chrome executable on PATH (Debian: apt-get install chromium)"
+        if os.environ.get("CI", "").lower() not in ("", "0", "false"):  # .ci/run installs Chromium: not a skip
+            pytest.fail(f"CI is set but there is {reason}")
         print("SKIPPED: no chromium/chrome executable on PATH")
-        pytest.skip("no chromium/chrome executable on PATH (Debian: apt-get install chromium)")
+        pytest.skip(reason)
     terrain = rough_floor()
     # The replay plays once and stays on its last frame, long before the 8 s of virtual time are up.
     t, q, _ = fake_run(101, 1.0, 0.6, 1.0)
@@ -311,9 +314,9 @@ def running(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] not in ("Z", "X")
 
 
-def wait_until(condition, timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+def wait_until(condition, polls: int = 400) -> bool:
+    """Whether ``condition`` holds within ``polls`` checks 0.05 s apart (a liveness wait, not a speed check)."""
+    for _ in range(polls):
         if condition():
             return True
         time.sleep(0.05)
@@ -332,10 +335,8 @@ def test_live_viewer_listens_on_loopback_only_and_stops():
             assert response.status == 200 and b"meshcat" in response.read().lower()
         # maybe_display throttles by simulated time: 1 s at 1 kHz gives 31 frames at 30 fps.
         t, q, theta = fake_run(1001, 1.0, 0.0, 0.3)
-        start = time.perf_counter()
         sent = sum(viewer.maybe_display(ti, qi, cog=ROBOT.cog(th)) for ti, qi, th in zip(t, q, theta, strict=True))
-        assert sent == 31
-        assert (time.perf_counter() - start) / sent < 0.02  # cheap enough for 30 Hz
+        assert sent == 31  # its cost per frame is bench/'s job (no timed assertions in tests)
         with pytest.raises(ValueError, match="q must"):
             viewer.display(q[0, :3])
     assert not viewer.is_open and not running(pid)
@@ -410,7 +411,7 @@ def test_live_server_does_not_outlive_its_program(mode, sig, returncode):
     if sig == signal.SIGKILL:
         # The orphaned server polls its parent every 0.5 s. Nobody reaps it at once: its main thread may show as
         # a zombie while its ZeroMQ threads still hold the sockets for a moment.
-        assert wait_until(lambda: not running(pid) and closed(sockets), timeout=5.0)
+        assert wait_until(lambda: not running(pid) and closed(sockets))
     else:  # stopped and reaped (all its threads gone) before the program ended
         assert not running(pid) and closed(sockets)
     # No server started by this program is left (its command line names the program's pid).
