@@ -13,9 +13,9 @@ before and after its acceleration demand") quotes this script's output. The long
 from dataclasses import replace
 
 from wbc_twmm import load_robot
-from wbc_twmm.cli import compare_rrc
 from wbc_twmm.gains import designed
 from wbc_twmm.params import heavier, longer, nominal
+from wbc_twmm.report import compare_rrc
 from wbc_twmm.scenarios import metrics, rough_floor
 
 WHEEL_FEEDBACK_ALONE = {"kpd": 81.0, "kvd": 31.5, "kpx": 21.0, "kvx": 42.5, "kix": 4.0, "kpa": 0.0, "kia": 0.0}

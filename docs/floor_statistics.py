@@ -18,9 +18,9 @@ import numpy as np
 
 from wbc_twmm import load_robot
 from wbc_twmm.certificate import UnstableGainsWarning
-from wbc_twmm.cli import compare_rrc
 from wbc_twmm.gains import designed
 from wbc_twmm.params import heavier, longer, nominal
+from wbc_twmm.report import compare_rrc
 from wbc_twmm.scenarios import metrics, rough_floor
 from wbc_twmm.terrain import flat_floor, random_rough_floor
 from wbc_twmm.terrain import rough_floor as default_floor

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import shutil
 import struct
 import subprocess
 import sys
@@ -13,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wbc_twmm import cli
+from wbc_twmm import cli, report
 from wbc_twmm.logs import REQUIRED_KEYS, RunLog
 from wbc_twmm.plots import DPI, FIGURE_SIZE, ROUGH_FLOOR_FIGURES, cog_figure, save_figure
 from wbc_twmm.terrain import random_rough_floor
@@ -138,7 +140,7 @@ def test_a_run_that_fell_still_gets_its_figures_and_table(study, tmp_path, capsy
     code, stdout, stderr = run_cli(capsys, "plot", str(tmp_path / "fell.npz"), "--out", str(tmp_path / "figs"))
     assert code == 0, stderr
     assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == sorted(FIGURES)
-    table = cli.format_table({"with RRC": cli.run_metrics(short), "without RRC": cli.run_metrics(log)})
+    table = report.format_table({"with RRC": report.run_metrics(short), "without RRC": report.run_metrics(log)})
     assert "fell" in table.splitlines()[1] and "|θ0| = 0.501 rad" in table
     assert f"{0.4:.2f}" in next(line for line in table.splitlines() if line.startswith("simulated time"))
     legend = [t.get_text() for t in cog_figure({"with RRC": short}, "x").axes[0].get_legend().get_texts()]
@@ -155,7 +157,7 @@ def test_a_run_that_blew_up_is_measured_and_replayed_up_to_the_blow_up(study, tm
     code, stdout, stderr = run_cli(capsys, "replay", str(tmp_path / "blown.npz"))
     assert code == 0, stderr
     assert f"non-finite from t = {arrays['t'][-2]:.4f} s" in stdout and (tmp_path / "blown.html").is_file()
-    result = cli.run_metrics(RunLog.load(tmp_path / "blown"))
+    result = report.run_metrics(RunLog.load(tmp_path / "blown"))
     assert result["status"] == "nonfinite" and result["t_end"] == pytest.approx(arrays["t"][-1])
     assert result["max_tilt"] == pytest.approx(np.max(np.abs(arrays["theta_body"][:-2])))
 
@@ -173,9 +175,14 @@ def test_help_of_every_subcommand(capsys, words):
 
 
 def test_entry_point_and_examples_answer_help():
-    script = Path(sys.executable).with_name("wbc-twmm")  # the console script pip installs beside python
+    # The console script pip installs beside this interpreter (found even when its venv is not activated), else on
+    # PATH; a missing one is a broken install, not a reason to skip.
+    script = shutil.which(
+        "wbc-twmm", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])
+    )
+    assert script is not None, "the console script wbc-twmm is not installed (pip install -e .)"
     for command in (
-        *([[str(script), "--help"]] if script.is_file() else []),
+        [script, "--help"],
         [sys.executable, "-m", "wbc_twmm.cli", "--help"],
         [sys.executable, str(ROOT / "examples" / "rough_floor.py"), "--help"],
         [sys.executable, str(ROOT / "examples" / "parameter_variation.py"), "--help"],

@@ -28,8 +28,6 @@ import math
 import subprocess
 import sys
 import time
-import zipfile
-import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -40,16 +38,16 @@ from .balance import DriveProfile
 from .certificate import Certificate, closed_loop_eigenvalues
 from .controller import METHODS, WholeBodyController
 from .gains import Gains, designed, table_vi, table_vii
-from .logs import LogFormatError, RunLog, atomic_write_text
+from .logs import LogFormatError, RunLog, atomic_write_text, load_log, log_terrain
 from .model import load_robot
-from .params import RobotParams
 from .plant import SensorParams
 from .plots import parameter_variation_figures, rough_floor_figures
+from .report import compare_rrc, format_table, json_ready, run_metrics
 from .rrc import characteristic_polynomial, effective_arm_inertia, motor_resonance, resonance_ratio
-from .scenarios import PAPER_LINES, ROUGH_FLOOR_DURATION, metrics, paper_simulation, rough_floor
+from .scenarios import PAPER_LINES, ROUGH_FLOOR_DURATION, paper_simulation, rough_floor
 from .terrain import Terrain, random_rough_floor
 from .terrain import rough_floor as default_rough_floor
-from .viewer import DEFAULT_FPS, LiveViewer, save_replay
+from .viewer import DEFAULT_FPS, LiveViewer, save_log_replay
 from .wheel import closed_loop_eigenvalues as wheel_loop_eigenvalues
 
 NOISE = {"body_angle_noise": 2.0e-4, "body_rate_noise": 2.0e-3}
@@ -325,102 +323,6 @@ def build_parser(prog: str = "wbc-twmm") -> argparse.ArgumentParser:
 
 
 # -- studies --------------------------------------------------------------------------------------------------------
-def _json_ready(value: object) -> object:
-    """NaN and infinities -> None (strict JSON), numpy scalars -> Python numbers, recursively."""
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
-def finite_prefix(log: RunLog) -> RunLog:
-    """``log`` up to its first row with a non-finite value in any array (all of it if there is none)."""
-    rows = np.column_stack([a.reshape(a.shape[0], -1) for a in log.arrays.values()])
-    finite = np.all(np.isfinite(rows), axis=1)
-    if finite.all():
-        return log
-    end = int(np.argmin(finite))
-    return RunLog({k: v[:end] for k, v in log.arrays.items()}, log.metadata)
-
-
-def run_metrics(log: RunLog) -> dict:
-    """:func:`wbc_twmm.scenarios.metrics` plus ``t_end``, the last simulated time [s], and ``status_detail``.
-
-    The metrics of a run that blew up (status ``nonfinite``) cover its samples before the first non-finite one.
-    """
-    return {
-        **metrics(finite_prefix(log)),
-        "t_end": float(log["t"][-1]),
-        "status_detail": str(log.metadata.get("status_detail", "")),
-    }
-
-
-_TABLE_ROWS = (
-    ("status", "status", None, ""),
-    ("t_end", "simulated time [s]", 1.0, ".2f"),
-    ("cog_x_rms", "COG x error RMS [mm]", 1e3, ".2f"),
-    ("cog_x_peak", "COG x error peak [mm]", 1e3, ".2f"),
-    ("cog_z_rms", "COG z error RMS [mm]", 1e3, ".2f"),
-    ("cog_z_peak", "COG z error peak [mm]", 1e3, ".2f"),
-    ("vibration_x", "vibration x RMS (> 1 Hz) [mm]", 1e3, ".3f"),
-    ("vibration_z", "vibration z RMS (> 1 Hz) [mm]", 1e3, ".3f"),
-    ("wheel_rms", "wheel tracking error RMS [mm]", 1e3, ".1f"),
-    ("distance", "distance travelled [m]", 1.0, ".3f"),
-    ("arrival_time", "arrival (within 2 cm) [s]", 1.0, ".2f"),
-    ("max_tilt", "largest body tilt [deg]", 180.0 / math.pi, ".2f"),
-)
-
-
-def format_table(results: dict[str, dict]) -> str:
-    """A plain-text table: one row per metric (with its unit), one column per run (label -> :func:`run_metrics`)."""
-    labels = list(results)
-    width = max(len(r[1]) for r in _TABLE_ROWS) + 2
-    columns = [max(12, len(label) + 2) for label in labels]
-    lines = [f"{'':<{width}}" + "".join(f"{label:>{w}}" for label, w in zip(labels, columns, strict=True))]
-    for key, name, scale, fmt in _TABLE_ROWS:
-        cells = []
-        for label, w in zip(labels, columns, strict=True):
-            value = results[label][key]
-            if scale is None:
-                text = str(value)
-            elif isinstance(value, float) and math.isfinite(value):
-                text = format(scale * value, fmt)
-            else:
-                text = "never" if key == "arrival_time" else "-"
-            cells.append(f"{text:>{w}}")
-        lines.append(f"{name:<{width}}" + "".join(cells))
-    for label in labels:
-        if results[label]["status"] != "completed":
-            lines.append(f"{label}: {results[label]['status']}: {results[label]['status_detail']}")
-    return "\n".join(lines)
-
-
-def compare_rrc(with_rrc: dict, without_rrc: dict) -> dict:
-    """Vibration reduction by RRC [%] (x and z) and whether the arrival with RRC is not slower.
-
-    ``arrival_not_slower`` is ``True`` if the run with RRC arrives no later than the one without (or only it
-    arrives), ``False`` if it arrives later or only the run without RRC arrives, ``None`` if neither arrives.
-    """
-
-    def reduction(key: str) -> float:
-        return 100.0 * (1.0 - with_rrc[key] / without_rrc[key]) if without_rrc[key] > 0.0 else float("nan")
-
-    a, b = with_rrc["arrival_time"], without_rrc["arrival_time"]
-    if math.isnan(a) and math.isnan(b):
-        not_slower = None
-    else:
-        not_slower = not math.isnan(a) and (math.isnan(b) or a <= b)
-    return {
-        "vibration_reduction_percent": {"x": reduction("vibration_x"), "z": reduction("vibration_z")},
-        "arrival_not_slower": not_slower,
-    }
-
-
 def _live_view_callback(viewer: LiveViewer) -> Callable:
     """``on_tick`` that shows ~30 frames per simulated second, paced so that simulated time runs at real time."""
     start = time.monotonic()
@@ -501,11 +403,11 @@ def run_rough_floor(args: argparse.Namespace) -> int:
             f"arrival with RRC not slower: {comparison['arrival_not_slower']}"
         )
     summary_path = out / "summary.json"
-    atomic_write_text(summary_path, json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n")
+    atomic_write_text(summary_path, json.dumps(json_ready(summary), indent=2, allow_nan=False) + "\n")
     written.append(summary_path)
     written += rough_floor_figures(logs, out)
     replayed = logs.get("with RRC") or next(iter(logs.values()))
-    written.append(_save_log_replay(replayed, out / "replay.html", terrain))
+    written.append(save_log_replay(replayed, out / "replay.html", terrain))
     print(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
     return 0
 
@@ -531,7 +433,7 @@ def run_paper_sim(args: argparse.Namespace) -> int:
         "runs": {stems[label]: {"label": label, **results[label]} for label in logs},
     }
     summary_path = out / "summary.json"
-    atomic_write_text(summary_path, json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n")
+    atomic_write_text(summary_path, json.dumps(json_ready(summary), indent=2, allow_nan=False) + "\n")
     written.append(summary_path)
     written += parameter_variation_figures(logs, out)
     print(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
@@ -539,91 +441,13 @@ def run_paper_sim(args: argparse.Namespace) -> int:
 
 
 # -- logs -----------------------------------------------------------------------------------------------------------
-_ARRAY_WIDTHS = {"cog": 2, "cog_cmd": 2, "cog_measured": 2, "q_link": 3, "q_motor": 3, "tau_reac_est": 3}
-_ARRAY_WIDTHS |= {"tau_reac_true": 3, "contact_force": 2, "command": 4}
-
-
-def load_log(path: Path) -> RunLog:
-    """Read a log and check that its arrays are consistent (one row per sample, the documented widths).
-
-    Raises:
-        LogFormatError: a missing, unreadable or malformed log (the message says which file and what).
-    """
-    npz = Path(path).with_suffix(".npz")
-    if not npz.is_file():
-        raise LogFormatError(f"no log file {npz}")
-    if not zipfile.is_zipfile(npz):
-        raise LogFormatError(f"{npz} is not an .npz archive")
-    try:
-        log = RunLog.load(npz)
-    except (zipfile.BadZipFile, zlib.error) as err:
-        raise LogFormatError(f"cannot read log arrays {npz}: {err}") from err
-    if not isinstance(log.metadata, dict):
-        raise LogFormatError(f"{npz.with_suffix('.json')}: the metadata must be a JSON object")
-    t = log["t"]
-    if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
-        raise LogFormatError(f"{npz}: 't' must be a non-empty, finite 1-D array, got shape {t.shape}")
-    for key, value in log.arrays.items():
-        width = _ARRAY_WIDTHS.get(key)
-        if value.shape[:1] != t.shape or (width is not None and value.shape != (t.size, width)):
-            expected = f"({t.size}, {width})" if width else f"({t.size}, ...)"
-            raise LogFormatError(f"{npz}: array {key!r} has shape {value.shape}, expected {expected}")
-    return log
-
-
-def _robot_params(metadata: dict, source: Path) -> RobotParams:
-    """The plant's geometry and masses from a log's metadata (actuators at their defaults: they are not drawn)."""
-    p = metadata.get("plant_params")
-    if p is None:
-        return RobotParams()
-    try:
-        return RobotParams(
-            wheel_mass=p["wheel_mass"],
-            wheel_radius=p["wheel_radius"],
-            wheel_inertia=p["wheel_inertia"],
-            masses=tuple(p["masses"]),
-            lengths=tuple(p["lengths"]),
-            nominal_arm_pose=tuple(p["nominal_arm_pose"]),
-            gravity=p["gravity"],
-        )
-    except (KeyError, TypeError, ValueError) as err:
-        raise LogFormatError(f"{source}: bad 'plant_params' in the metadata: {err!r}") from err
-
-
-def _terrain(metadata: dict, source: Path) -> Terrain:
-    try:
-        return Terrain(metadata.get("terrain", []))
-    except (TypeError, ValueError) as err:
-        raise LogFormatError(f"{source}: bad 'terrain' in the metadata: {err}") from err
-
-
-def _save_log_replay(
-    log: RunLog, path: Path, terrain: Terrain, fps: float = DEFAULT_FPS, source: Path | None = None
-) -> Path:
-    """Write the replay of ``log`` to ``path``, up to its first non-finite sample (a run that blew up)."""
-    source = source or path
-    robot = load_robot(_robot_params(log.metadata, source))
-    if "q" not in log.arrays:
-        raise LogFormatError(f"{source}: the log has no 'q' (configurations) to replay")
-    if log["q"].shape[1:] != (robot.model.nq,):
-        raise LogFormatError(f"{source}: 'q' has shape {log['q'].shape}, expected (N, {robot.model.nq})")
-    shown = finite_prefix(RunLog({k: log[k] for k in ("t", "q", "cog", "cog_cmd")}))
-    end = shown["t"].size
-    if end == 0:
-        raise LogFormatError(f"{source}: the first sample is not finite; nothing to replay")
-    if end < log["t"].size:
-        print(f"replay: {source} is non-finite from t = {log['t'][end]:.4f} s; the replay stops before it")
-    t, q, cog, cog_cmd = shown["t"], shown["q"], shown["cog"], shown["cog_cmd"]
-    return save_replay(path, robot, t, q, terrain=terrain, cog=cog, cog_cmd=cog_cmd, fps=fps)
-
-
 def replay_command(args: argparse.Namespace) -> int:
     """``wbc-twmm replay``: write LOG.html (or ``--out``) and optionally serve it."""
     log = load_log(args.log)
     source = args.log.with_suffix(".npz")
     out = args.out or source.with_suffix(".html")
     out.parent.mkdir(parents=True, exist_ok=True)
-    path = _save_log_replay(log, out, _terrain(log.metadata, source), args.fps, source)
+    path = save_log_replay(log, out, log_terrain(log.metadata, source), args.fps, source)
     print(f"wrote {path} (open it in a browser; it plays offline)")
     if args.serve:
         handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(path.parent.resolve()))

@@ -48,11 +48,11 @@ from meshcat.animation import Animation
 from meshcat.servers.tree import SceneTree
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
-from .logs import atomic_write_text
-from .model import TwmmRobot, urdf_text
+from .logs import LogFormatError, RunLog, atomic_write_text, finite_prefix, log_robot_params
+from .model import TwmmRobot, load_robot, urdf_text
 from .terrain import Terrain
 
-__all__ = ["DEFAULT_FPS", "LOOPBACK", "LiveViewer", "frame_indices", "replay_html", "save_replay"]
+__all__ = ["DEFAULT_FPS", "LOOPBACK", "LiveViewer", "frame_indices", "replay_html", "save_log_replay", "save_replay"]
 
 DEFAULT_FPS = 30.0
 """Frames per second of a replay (and of :meth:`LiveViewer.maybe_display`)."""
@@ -366,6 +366,39 @@ def save_replay(path: str | Path, robot: TwmmRobot, t: Any, q: Any, **kwargs: An
         The path written.
     """
     return atomic_write_text(path, replay_html(robot, t, q, **kwargs))
+
+
+def save_log_replay(
+    log: RunLog, path: str | Path, terrain: Terrain | None, fps: float = DEFAULT_FPS, source: str | Path | None = None
+) -> Path:
+    """Write the replay of a run's log to ``path``, up to its first non-finite sample (a run that blew up).
+
+    The robot is rebuilt from the log's ``plant_params`` (:func:`~wbc_twmm.logs.log_robot_params`).
+
+    Args:
+        log: the run.
+        path: the HTML file to write.
+        terrain: the floor to draw.
+        fps: frames per second of the replay [1/s].
+        source: the log's file, named in messages (``path`` if not given).
+
+    Raises:
+        LogFormatError: the log has no configurations of the robot's size, or its first sample is not finite.
+    """
+    source = source or path
+    robot = load_robot(log_robot_params(log.metadata, source))
+    if "q" not in log.arrays:
+        raise LogFormatError(f"{source}: the log has no 'q' (configurations) to replay")
+    if log["q"].shape[1:] != (robot.model.nq,):
+        raise LogFormatError(f"{source}: 'q' has shape {log['q'].shape}, expected (N, {robot.model.nq})")
+    shown = finite_prefix(RunLog({k: log[k] for k in ("t", "q", "cog", "cog_cmd")}))
+    end = shown["t"].size
+    if end == 0:
+        raise LogFormatError(f"{source}: the first sample is not finite; nothing to replay")
+    if end < log["t"].size:
+        print(f"replay: {source} is non-finite from t = {log['t'][end]:.4f} s; the replay stops before it")
+    t, q, cog, cog_cmd = shown["t"], shown["q"], shown["cog"], shown["cog_cmd"]
+    return save_replay(path, robot, t, q, terrain=terrain, cog=cog, cog_cmd=cog_cmd, fps=fps)
 
 
 # -- live server -------------------------------------------------------------------------------------------------

@@ -1,0 +1,113 @@
+"""What a study reports about its runs: the metrics of a run, the RRC comparison, the printed table, strict JSON.
+
+Shared by the ``wbc-twmm`` command, the scripts under ``docs/`` and the tests:
+
+- :func:`run_metrics`: :func:`wbc_twmm.scenarios.metrics` of a run plus how far it got and how it ended;
+- :func:`compare_rrc`: the vibration reduction by resonance ratio control [%] (paper Section VII) and the arrival;
+- :func:`format_table`: the plain-text table ``wbc-twmm run`` prints (one column per run);
+- :func:`json_ready`: NaN and infinities as ``null``, numpy scalars as numbers (``summary.json`` is strict JSON).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .logs import RunLog, finite_prefix
+from .scenarios import metrics
+
+__all__ = ["compare_rrc", "format_table", "json_ready", "run_metrics"]
+
+
+def run_metrics(log: RunLog) -> dict:
+    """:func:`wbc_twmm.scenarios.metrics` plus ``t_end``, the last simulated time [s], and ``status_detail``.
+
+    The metrics of a run that blew up (status ``nonfinite``) cover its samples before the first non-finite one.
+    """
+    return {
+        **metrics(finite_prefix(log)),
+        "t_end": float(log["t"][-1]),
+        "status_detail": str(log.metadata.get("status_detail", "")),
+    }
+
+
+def compare_rrc(with_rrc: dict, without_rrc: dict) -> dict:
+    """Vibration reduction by RRC [%] (x and z) and whether the arrival with RRC is not slower.
+
+    Args:
+        with_rrc: :func:`run_metrics` (or :func:`~wbc_twmm.scenarios.metrics`) of the run with RRC.
+        without_rrc: the same of the run without.
+
+    Returns:
+        ``{"vibration_reduction_percent": {"x": ..., "z": ...}, "arrival_not_slower": ...}``: a reduction is
+        100·(1 − with/without) (NaN when the run without RRC has no vibration); ``arrival_not_slower`` is ``True``
+        if the run with RRC arrives no later than the one without (or only it arrives), ``False`` if it arrives
+        later or only the run without RRC arrives, ``None`` if neither arrives.
+    """
+
+    def reduction(key: str) -> float:
+        return 100.0 * (1.0 - with_rrc[key] / without_rrc[key]) if without_rrc[key] > 0.0 else float("nan")
+
+    a, b = with_rrc["arrival_time"], without_rrc["arrival_time"]
+    if math.isnan(a) and math.isnan(b):
+        not_slower = None
+    else:
+        not_slower = not math.isnan(a) and (math.isnan(b) or a <= b)
+    return {
+        "vibration_reduction_percent": {"x": reduction("vibration_x"), "z": reduction("vibration_z")},
+        "arrival_not_slower": not_slower,
+    }
+
+
+_TABLE_ROWS = (
+    ("status", "status", None, ""),
+    ("t_end", "simulated time [s]", 1.0, ".2f"),
+    ("cog_x_rms", "COG x error RMS [mm]", 1e3, ".2f"),
+    ("cog_x_peak", "COG x error peak [mm]", 1e3, ".2f"),
+    ("cog_z_rms", "COG z error RMS [mm]", 1e3, ".2f"),
+    ("cog_z_peak", "COG z error peak [mm]", 1e3, ".2f"),
+    ("vibration_x", "vibration x RMS (> 1 Hz) [mm]", 1e3, ".3f"),
+    ("vibration_z", "vibration z RMS (> 1 Hz) [mm]", 1e3, ".3f"),
+    ("wheel_rms", "wheel tracking error RMS [mm]", 1e3, ".1f"),
+    ("distance", "distance travelled [m]", 1.0, ".3f"),
+    ("arrival_time", "arrival (within 2 cm) [s]", 1.0, ".2f"),
+    ("max_tilt", "largest body tilt [deg]", 180.0 / math.pi, ".2f"),
+)
+
+
+def format_table(results: dict[str, dict]) -> str:
+    """A plain-text table: one row per metric (with its unit), one column per run (label -> :func:`run_metrics`)."""
+    labels = list(results)
+    width = max(len(r[1]) for r in _TABLE_ROWS) + 2
+    columns = [max(12, len(label) + 2) for label in labels]
+    lines = [f"{'':<{width}}" + "".join(f"{label:>{w}}" for label, w in zip(labels, columns, strict=True))]
+    for key, name, scale, fmt in _TABLE_ROWS:
+        cells = []
+        for label, w in zip(labels, columns, strict=True):
+            value = results[label][key]
+            if scale is None:
+                text = str(value)
+            elif isinstance(value, float) and math.isfinite(value):
+                text = format(scale * value, fmt)
+            else:
+                text = "never" if key == "arrival_time" else "-"
+            cells.append(f"{text:>{w}}")
+        lines.append(f"{name:<{width}}" + "".join(cells))
+    for label in labels:
+        if results[label]["status"] != "completed":
+            lines.append(f"{label}: {results[label]['status']}: {results[label]['status_detail']}")
+    return "\n".join(lines)
+
+
+def json_ready(value: object) -> object:
+    """NaN and infinities -> None (strict JSON), numpy scalars -> Python numbers, recursively."""
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
