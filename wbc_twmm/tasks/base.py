@@ -122,13 +122,19 @@ class JointSpaceTask(Task):
     """
 
     unit = "rad"
+    vector_positions_only = True
+    """Whether the task reads joint positions as plain vectors (then every joint must have nq == nv)."""
 
     def __init__(self, model: pin.Model, joints: JointSubset | Sequence[str], *, name: str, **kwargs) -> None:
         subset = as_subset(model, joints, f"{name}.joints")
         assert subset is not None
-        for jid, jname in zip(subset.joint_ids, subset.names, strict=True):
-            if model.nqs[jid] != model.nvs[jid]:
-                raise ValueError(f"{name}.joints: joint {jname!r} has nq != nv; joint-space tasks need nq == nv")
+        if self.vector_positions_only:
+            for jid, jname in zip(subset.joint_ids, subset.names, strict=True):
+                if model.nqs[jid] != model.nvs[jid]:
+                    raise ValueError(
+                        f"{name}.joints: joint {jname!r} has nq != nv (a free flyer, planar, spherical or continuous"
+                        f" joint); {type(self).__name__} needs nq == nv (PostureTask accepts such joints)"
+                    )
         super().__init__(model, subset.nv, name=name, **kwargs)
         self.joints = subset
         self.idx_v = subset.idx_v
@@ -137,3 +143,18 @@ class JointSpaceTask(Task):
 
     def _vector(self, field: str, value: object) -> np.ndarray:
         return finite_vector(f"{self.name}.{field}", value, self.dim)
+
+
+def actuated_joints(model: pin.Model) -> JointSubset:
+    """The joints with a degree of freedom, except a free-flyer or planar root (the floating base)."""
+    names = []
+    for jid in range(1, model.njoints):
+        floating_root = model.parents[jid] == 0 and model.joints[jid].shortname() in _FLOATING_ROOTS
+        if model.nvs[jid] > 0 and not floating_root:
+            names.append(model.names[jid])
+    if not names:
+        raise ValueError("joints: the model has no actuated joint (every degree of freedom is the floating base)")
+    return JointSubset(model, names)
+
+
+_FLOATING_ROOTS = ("JointModelFreeFlyer", "JointModelPlanar")

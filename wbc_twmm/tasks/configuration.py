@@ -24,8 +24,16 @@ class Configuration:
     - :meth:`com_kinematics` runs ``pin.jacobianSubtreeCenterOfMass`` (or ``pin.jacobianCenterOfMass`` for the
       whole robot): joint placements, the subtree's centre of mass and its Jacobian, and the Jacobians of the
       joints supporting the subtree root;
-    - :meth:`com_drift` and :meth:`joint_drift` run ``pin.centerOfMass(q, v, 0)`` once: accelerations at q̈ = 0,
-      so that every acceleration read is a drift term J̇·v.
+    - :meth:`frame_placement`, :meth:`frame_jacobian` and :meth:`frame_velocity` run ``pin.computeJointJacobians``
+      once (unless a COM pass already placed the joints and filled their Jacobians), then place each frame asked
+      for (``pin.updateFramePlacement``, that frame only) and read its Jacobian (``pin.getFrameJacobian``), each
+      at most once per tick;
+    - :meth:`com_drift`, :meth:`joint_drift` and :meth:`frame_drift` run one second-order ``pin.forwardKinematics``
+      pass at q̈ = 0 (with the centres of mass when a COM drift is asked), so that every acceleration read is a
+      drift term J̇·v.
+
+    On a floating base q and v live on different spaces (a free flyer has 7 coordinates and 6 velocities): step
+    with :meth:`integrate` or :meth:`step`, which use ``pin.integrate``, never ``q + dt·v``.
 
     The state can come from a full Pinocchio q (:meth:`update`) or from measured values of some joints only
     (:meth:`update_joints`, e.g. encoder angles and velocities); the other coordinates keep their last values
@@ -48,6 +56,11 @@ class Configuration:
         self._com: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # this tick's (position, Jacobian) per root
         self._translation_views: dict[int, np.ndarray] = {}
         self._drift_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._frames: dict[int, pin.SE3] = {}  # this tick's frame placements (world)
+        self._frame_jacobians: dict[tuple[int, int], np.ndarray] = {}  # this tick's (frame, reference) Jacobians
+        self._frame_drifts: dict[tuple[int, int], np.ndarray] = {}
+        self._frame_ids: dict[str, int] = {}
+        self._kinematics_drift_ready = False
         self.generation = 0
         self._joint_jac_ready = False
         self._last_root: int | None = None
@@ -94,13 +107,42 @@ class Configuration:
         self.v[joints.idx_v] = finite_vector("v", v, joints.nv)
         self._invalidate()
 
+    def integrate(self, v: np.ndarray, dt: float = 1.0) -> np.ndarray:
+        """The configuration reached from :attr:`q` at constant velocity ``v`` for ``dt`` [s]: ``pin.integrate``.
+
+        Correct on any joint (a free flyer's quaternion stays unit, a continuous joint's (cos, sin) on its circle).
+        The state is not changed.
+        """
+        return pin.integrate(self.model, self.q, np.asarray(v, dtype=float) * dt)
+
+    def step(self, qdd: np.ndarray, dt: float) -> None:
+        """Advance the state by ``dt`` [s] under the accelerations ``qdd`` (nv,): semi-implicit Euler on the group.
+
+        v ← v + dt·q̈, then q ← q ⊕ dt·v (``pin.integrate``), then :meth:`update`.
+
+        Raises:
+            ValueError: wrong shape or non-finite ``qdd`` or ``dt``.
+        """
+        qdd = finite_vector("qdd", qdd, self.model.nv)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be a positive finite time step [s], got {dt!r}")
+        v = self.v + dt * qdd
+        self.update(pin.integrate(self.model, self.q, dt * v), v)
+
     def _invalidate(self) -> None:
         self.generation += 1
         if self._com:
             self._com.clear()
+        if self._frames:
+            self._frames.clear()
+        if self._frame_jacobians:
+            self._frame_jacobians.clear()
+        if self._frame_drifts:
+            self._frame_drifts.clear()
         self._joint_jac_ready = False
         self._last_root = None
         self._drift_ready = False
+        self._kinematics_drift_ready = False
 
     # -- position level (one Jacobian pass) ----------------------------------------------------------------------
     def com_kinematics(self, root_joint_id: int) -> tuple[np.ndarray, np.ndarray]:
@@ -173,8 +215,86 @@ class Configuration:
         d = self._drift_data()
         return pin.getClassicalAcceleration(self.model, d, joint_id, pin.LOCAL_WORLD_ALIGNED).linear
 
+    def frame_drift(self, frame_id: int, reference: pin.ReferenceFrame = pin.LOCAL) -> np.ndarray:
+        """J̇·v of a frame: d/dt(J·v) at q̈ = 0, shape (6,), linear rows first [m/s², rad/s²].
+
+        For ``pin.LOCAL`` the frame's spatial acceleration in its own axes (``pin.getFrameAcceleration``), which is
+        d/dt of the body twist J_local·v; for ``pin.LOCAL_WORLD_ALIGNED`` the classical acceleration
+        (``pin.getFrameClassicalAcceleration``): the second derivative of the frame origin's world position and
+        the angular acceleration in world axes, d/dt of J_world_aligned·v. Computed once per tick and frame.
+
+        Raises:
+            ValueError: another reference frame (``pin.WORLD`` rows are not supported).
+        """
+        key = (frame_id, int(reference))
+        cached = self._frame_drifts.get(key)
+        if cached is None:
+            d = self._kinematics_drift()
+            if reference == pin.LOCAL:
+                acc = pin.getFrameAcceleration(self.model, d, frame_id, pin.LOCAL)
+            elif reference == pin.LOCAL_WORLD_ALIGNED:
+                acc = pin.getFrameClassicalAcceleration(self.model, d, frame_id, pin.LOCAL_WORLD_ALIGNED)
+            else:
+                raise ValueError(f"reference must be pin.LOCAL or pin.LOCAL_WORLD_ALIGNED, got {reference!r}")
+            cached = self._frame_drifts[key] = acc.vector
+        return cached
+
+    def _kinematics_drift(self) -> pin.Data:
+        """The joints' accelerations at q̈ = 0 (one second-order forward-kinematics pass per tick)."""
+        if not self._kinematics_drift_ready:
+            pin.forwardKinematics(self.model, self._data_drift, self.q, self.v, self._zero)
+            self._kinematics_drift_ready = True
+        return self._data_drift
+
     def _drift_data(self) -> pin.Data:
         if not self._drift_ready:
-            pin.centerOfMass(self.model, self._data_drift, self.q, self.v, self._zero, True)
+            if self._kinematics_drift_ready:  # the joints' accelerations are there: only the COM pass remains
+                pin.centerOfMass(self.model, self._data_drift, pin.ACCELERATION, True)
+            else:
+                pin.centerOfMass(self.model, self._data_drift, self.q, self.v, self._zero, True)
+                self._kinematics_drift_ready = True
             self._drift_ready = True
         return self._data_drift
+
+    # -- frames ---------------------------------------------------------------------------------------------------
+    def frame_id(self, name: str, field: str = "frame") -> int:
+        """The id of a frame (a link, joint or operational frame of the URDF).
+
+        Raises:
+            ValueError: naming ``field``, for an unknown name.
+        """
+        fid = self._frame_ids.get(name) if isinstance(name, str) else None
+        if fid is None:
+            if not isinstance(name, str) or not self.model.existFrame(name):
+                raise ValueError(f"{field}: the model has no frame named {name!r}")
+            fid = self._frame_ids[name] = int(self.model.getFrameId(name))
+        return fid
+
+    def frame_placement(self, frame_id: int) -> pin.SE3:
+        """Placement of a frame in the world, T_0f (this tick's object, shared: do not modify it)."""
+        placement = self._frames.get(frame_id)
+        if placement is None:
+            self._ensure_joint_jacobians()
+            placement = self._frames[frame_id] = pin.updateFramePlacement(self.model, self._data_jac, frame_id)
+        return placement
+
+    def frame_jacobian(self, frame_id: int, reference: pin.ReferenceFrame = pin.LOCAL) -> np.ndarray:
+        """Jacobian of a frame, shape (6, nv), linear rows first, in ``reference`` (``pin.LOCAL``: the frame's axes).
+
+        This tick's array, shared by every caller (read it, do not modify it).
+        """
+        key = (frame_id, int(reference))
+        jac = self._frame_jacobians.get(key)
+        if jac is None:
+            self._ensure_joint_jacobians()
+            jac = self._frame_jacobians[key] = pin.getFrameJacobian(self.model, self._data_jac, frame_id, reference)
+        return jac
+
+    def frame_velocity(self, frame_id: int, reference: pin.ReferenceFrame = pin.LOCAL) -> np.ndarray:
+        """Twist of a frame J·v, shape (6,), linear first [m/s, rad/s], in ``reference``."""
+        return self.frame_jacobian(frame_id, reference).dot(self.v)
+
+    def _ensure_joint_jacobians(self) -> None:
+        """Joint placements and Jacobians of this tick (a whole-robot COM pass has computed them already)."""
+        if not (self._joint_jac_ready or self._last_root == 0):
+            self._joint_jacobians()

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .base import JointSpaceTask, TaskTargetError
+from .base import JointSpaceTask, TaskTargetError, actuated_joints
 from .checks import finite_vector, gain_vector
 from .configuration import Configuration
 from .joints import JointSubset, as_subset
@@ -16,19 +16,27 @@ Gain = float | Sequence[float] | np.ndarray
 
 
 class PostureTask(JointSpaceTask):
-    """PD on selected joints: q̈_des = q̈_ff + Kp·(q_ref − q) + Kd·(q̇_ref − q̇) [rad/s²].
+    """PD on selected joints: q̈_des = q̈_ff + Kp·(q_ref ⊖ q) + Kd·(q̇_ref − q̇) [rad/s²].
+
+    By default the task holds every actuated joint: all joints with a degree of freedom except a free-flyer or
+    planar root. Joints whose configuration is not a plain vector (nq ≠ nv: a free flyer, a planar, spherical
+    or continuous joint) are allowed: their error is ``pin.difference`` (the tangent vector from q to q_ref, in
+    the joint's local frame), so a target is given in the joints' q coordinates (e.g. (cos θ, sin θ) for a
+    continuous joint, a unit quaternion for a free flyer).
 
     Args:
         model: any Pinocchio model.
-        joints: the joints to hold (each with nq == nv).
-        kp: [1/s²], scalar or per joint.  kd: [1/s].
+        joints: the joints to hold; ``None``: the actuated joints (:func:`~wbc_twmm.tasks.base.actuated_joints`).
+        kp: [1/s²], scalar or per velocity coordinate.  kd: [1/s].
         weight, movable_joints, name: see :class:`~wbc_twmm.tasks.base.Task`.
     """
+
+    vector_positions_only = False
 
     def __init__(
         self,
         model: pin.Model,
-        joints: JointSubset | Sequence[str],
+        joints: JointSubset | Sequence[str] | None = None,
         *,
         kp: Gain = 0.0,
         kd: Gain = 0.0,
@@ -36,16 +44,28 @@ class PostureTask(JointSpaceTask):
         movable_joints: JointSubset | Sequence[str] | None = None,
         name: str = "posture",
     ) -> None:
+        joints = actuated_joints(model) if joints is None else joints
         super().__init__(model, joints, name=name, kp=kp, kd=kd, weight=weight, movable_joints=movable_joints)
         self._target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._lie = any(model.nqs[j] != model.nvs[j] for j in self.joints.joint_ids)
 
     def set_target(
         self, position: np.ndarray, velocity: np.ndarray | None = None, acceleration: np.ndarray | None = None
     ) -> None:
-        """Set q_ref [rad], q̇_ref [rad/s] and q̈_ff [rad/s²] over the task's joints (zero when omitted)."""
+        """Set q_ref (the joints' nq coordinates), q̇_ref [rad/s] and q̈_ff [rad/s²] (nv each; zero when omitted).
+
+        Raises:
+            ValueError: naming the field: a wrong shape, NaN, or a quaternion/complex coordinate not of unit norm.
+        """
         zero = np.zeros(self.dim)
+        q_ref = finite_vector(f"{self.name}.target position", position, self.joints.nq)
+        if self._lie:
+            full = pin.neutral(self.model)
+            full[self.joints.idx_q] = q_ref
+            if not pin.isNormalized(self.model, full, 1e-9):
+                raise ValueError(f"{self.name}.target position: its quaternion/(cos, sin) coordinates are not unit")
         self._target = (
-            self._vector("target position", position),
+            q_ref,
             zero if velocity is None else self._vector("target velocity", velocity),
             zero if acceleration is None else self._vector("target acceleration", acceleration),
         )
@@ -55,7 +75,12 @@ class PostureTask(JointSpaceTask):
         if self._target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         q_ref, v_ref, a_ff = self._target
-        self._error = q_ref - configuration.q[self._index_q]
+        if self._lie:
+            full = configuration.q.copy()
+            full[self.joints.idx_q] = q_ref
+            self._error = pin.difference(self.model, configuration.q, full)[self._index_v]
+        else:
+            self._error = q_ref - configuration.q[self._index_q]
         self._error_rate = v_ref - configuration.v[self._index_v]
         self.acceleration = a_ff + self.kp * self._error + self.kd * self._error_rate
 
@@ -75,6 +100,7 @@ class JointDampingTask(JointSpaceTask):
 
     unit = "rad/s"
     acceleration_unit = "rad/s²"
+    vector_positions_only = False  # reads velocities only
 
     def __init__(
         self,
@@ -152,6 +178,7 @@ class ResonanceRatioTask(JointSpaceTask):
         self._target: tuple[np.ndarray, np.ndarray] | None = None
         self._tau = np.zeros(self.dim)
         self._errors: tuple[np.ndarray, np.ndarray] | None = None  # (q_cmd − q, q̇_cmd − q̇), zero rows unmasked
+        self._kernel = None  # tasks._kernels.rrc_law (eq 37), imported at the first update (numba)
 
     def set_target(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
         """Set q_cmd [rad] and q̇_cmd [rad/s] (zero if omitted) over the acting joints."""
@@ -182,10 +209,15 @@ class ResonanceRatioTask(JointSpaceTask):
         if self._target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         q_cmd, v_cmd = self._target
-        error = q_cmd - configuration.q[self._index_q]
-        error_rate = v_cmd - configuration.v[self._index_v]
+        kernel = self._kernel
+        if kernel is None:
+            from ._kernels import rrc_law as kernel
+
+            self._kernel = kernel
+        error, error_rate, self.acceleration = np.empty((3, self.dim))
+        q, v = configuration.q[self._index_q], configuration.v[self._index_v]
+        kernel(self.kp, self.kd, self.kr, q_cmd, v_cmd, q, v, self._tau, error, error_rate, self.acceleration)
         self._errors = (error, error_rate)
-        self.acceleration = self.kp * error + self.kd * error_rate - self.kr * self._tau
 
     @property
     def error(self) -> np.ndarray:
