@@ -1,4 +1,4 @@
-"""Tasks over any Pinocchio model: centre of mass, posture, joint damping, resonance ratio control (eq 32-37).
+"""Tasks over any Pinocchio model: centre of mass, frames, posture, joint damping, resonance ratio control (eq 32-37).
 
 Typical use::
 
@@ -13,6 +13,7 @@ Typical use::
 from .base import JointSpaceTask, Task, TaskTargetError
 from .com import CoMTask
 from .configuration import Configuration, StaleStateError
+from .frame import FrameOrientationTask, FramePositionTask, FrameTask, RelativeFrameTask
 from .joint_tasks import JointDampingTask, PostureTask, ResonanceRatioTask
 from .joints import JointSubset
 from .limits import Dynamics, JointLimits
@@ -22,11 +23,15 @@ __all__ = [
     "CoMTask",
     "Configuration",
     "Dynamics",
+    "FrameOrientationTask",
+    "FramePositionTask",
+    "FrameTask",
     "JointDampingTask",
     "JointLimits",
     "JointSpaceTask",
     "JointSubset",
     "PostureTask",
+    "RelativeFrameTask",
     "ResonanceRatioTask",
     "StaleStateError",
     "Task",
