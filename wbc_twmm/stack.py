@@ -25,7 +25,6 @@ The QPs are proxsuite dense QPs built at the first solve and warm-started on eve
 from __future__ import annotations
 
 import enum
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -368,12 +367,13 @@ class TaskStack:
         return solution
 
     # -- fast path: one primary of 1-2 rows, optionally a reference on every joint, closed-form 2x2 inverse ------
-    def _fast_plan(self) -> tuple[int, np.ndarray | None] | None:
-        """Whether :meth:`_solve_fast` applies: ``(primary rows, W⁻¹ diagonal or None)``, else ``None``.
+    def _fast_plan(self) -> tuple[np.ndarray, object] | None:
+        """Whether :meth:`_solve_fast` applies: ``(W⁻¹ diagonal, the kernel)``, else ``None``.
 
         It applies to "paper", "nullspace" and (without dynamics) "qp" and "qp-paper" stacks whose first level is
         one task of one or two rows that may move every stack joint, followed by nothing or by one joint-space task
-        on every stack joint (a q̈_null reference, eq 29 and 31): the paper's COG + RRC stack.
+        on every stack joint (a q̈_null reference, eq 29 and 31): the paper's COG + RRC stack. The kernel,
+        :func:`wbc_twmm.tasks._kernels.prioritised_solve`, is imported here (numba), not with the module.
         """
         first, rest = self.levels[0], self.levels[1:]
         if self.method == "qp-weighted" or self._dyn is not None:
@@ -382,18 +382,21 @@ class TaskStack:
             return None
         if len(rest) > 1 or (rest and rest[0].full_joint_pos is None):
             return None
-        return first.m, None if self._unit_weights else self._w_inv
+        from .tasks._kernels import prioritised_solve
+
+        return self._w_inv, prioritised_solve
 
     def _solve_fast(self, configuration: Configuration, qdd: np.ndarray) -> StackSolution | None:
-        """The same solution as the general path, with fewer array operations (closed-form gram inverse).
+        """The same solution as the general path, with fewer array operations (one compiled kernel).
 
-        With a reference φ on every joint, eq 29's J⁺b + (I − J⁺J)·φ is computed as φ + J⁺·(b − J·φ) (the same
-        vector, one product fewer) and eq 31's J⁺b + φ as it stands. The gram matrix J·W⁻¹·Jᵀ is inverted in
-        closed form when its smallest eigenvalue is at least ε² (the undamped case of
-        :func:`~wbc_twmm.tasks.linalg.weighted_pinv`, same test); otherwise, or when a QP bound is active, it
-        returns ``None`` after updating the tasks, and :meth:`solve` continues on the general path.
+        :func:`~wbc_twmm.tasks._kernels.prioritised_solve` computes eq 30's J⁺b with the gram matrix J·W⁻¹·Jᵀ
+        inverted in closed form when its smallest eigenvalue is at least ε² (the undamped case of
+        :func:`~wbc_twmm.tasks.linalg.weighted_pinv`, same test), then eq 31's J⁺b + φ or eq 29's
+        J⁺b + (I − J⁺J)·φ as φ + J⁺·(b − J·φ) (the same vector, one product fewer). When damping is needed, or a
+        QP bound is active, it returns ``None`` after updating the tasks, and :meth:`solve` continues on the
+        general path.
         """
-        m, w_inv = self._fast
+        w_inv, kernel = self._fast
         cols, drift = self._cols, self.drift
         first = self.levels[0]
         task = first.tasks[0]
@@ -406,31 +409,17 @@ class TaskStack:
         if not first.unit_scale:
             A = A * first.scale[:, None]
             b = b * first.scale
-        phi = None
+        phi = w_inv  # any array of the right size when there is no reference (not read)
         if len(self.levels) > 1:
             second = self.levels[1]
             ref_task = second.tasks[0]
             ref_task.update(configuration)
             second.pending = (ref_task.jacobian, ref_task.acceleration, None, cols, False)  # a joint-space task
             phi = second.reference()
-            if self.method not in _PAPER_METHODS:
-                b = b - A.dot(phi)  # eq 29 as φ + J⁺·(b − J·φ)
-        jw = A if w_inv is None else A * w_inv
+        x = np.empty(self.n)
         eps2 = self.threshold * self.threshold
-        if m == 1:
-            g = float(jw[0].dot(A[0]))
-            if not g >= eps2:
-                return None
-            x = jw[0] * (float(b[0]) / g)  # the exact (undamped) inverse J⁺ = (J·W⁻¹)ᵀ/g
-        else:
-            (a, c01), (_, c) = jw.dot(A.T).tolist()
-            if not 0.5 * (a + c) - math.hypot(0.5 * (a - c), c01) >= eps2:
-                return None
-            det = a * c - c01 * c01
-            t0, t1 = b.tolist()
-            x = np.dot(((c * t0 - c01 * t1) / det, (a * t1 - c01 * t0) / det), jw)  # the 2x2 inverse, closed form
-        if phi is not None:
-            x = x + phi
+        if not kernel(A, b, w_inv, phi, len(self.levels) > 1, self.method not in _PAPER_METHODS, eps2, x):
+            return None
         notes: list[str] = []
         if self._limits is not None:
             lb, ub, relaxed = self._limits.acceleration_bounds(

@@ -78,6 +78,9 @@ class CoMTask(Task):
         self._origin_translation: np.ndarray | None = None
         self._generation = 0  # the generation of ``_bound`` (the configuration last read) at the last update
         self._drift: np.ndarray | None = None
+        self._row_index = np.array(rows, dtype=np.int64)
+        self._no_origin = (np.zeros(3), np.zeros((3, model.nv)))  # o and J_o without ``relative_to``
+        self._kernel = None  # tasks._kernels.com_task_update, imported at the first update (numba)
 
     def _joint_id(self, model: pin.Model, field: str, joint: str) -> int:
         if not isinstance(joint, str) or joint == "universe" or not model.existJointName(joint):
@@ -115,24 +118,26 @@ class CoMTask(Task):
         if target is None:
             raise TaskTargetError(f"{self.name}: call set_target() before solving")
         root, origin = self.root_id, self.origin_id
-        com, jac = configuration.com_kinematics(root)
+        com, jac_com = configuration.com_kinematics(root)
         if configuration is not self._bound:
             self._bind(configuration)
         if origin is None:
-            pos = com.copy()
+            origin_position, jac_origin = self._no_origin
         else:
-            pos = com - self._origin_translation
-            jac = jac - configuration.joint_jacobian(origin, root if self._origin_in_support else None)[:3]
-        rows = self._rows
-        self.jacobian = jac = jac[rows]
-        self.position = pos = pos[rows]
-        self.velocity = vel = jac.dot(configuration.v)
-        self._error = error = target[0] - pos
-        self._error_rate = error_rate = target[1] - vel
-        acceleration = self.kp * error
-        if self._feedforward:
-            acceleration = target[2] + acceleration
-        self.acceleration = acceleration + self.kd * error_rate
+            origin_position = self._origin_translation
+            jac_origin = configuration.joint_jacobian(origin, root if self._origin_in_support else None)
+        kernel = self._kernel
+        if kernel is None:
+            from ._kernels import com_task_update as kernel
+
+            self._kernel = kernel
+        dim = self.dim
+        self.jacobian = jac = np.empty((dim, self.model.nv))
+        self.position, self.velocity, self._error, self._error_rate, self.acceleration = out = np.empty((5, dim))
+        kernel(
+            self.kp, self.kd, *target, self._feedforward, com, origin_position, jac_com, jac_origin,
+            self._row_index, configuration.v, out[0], jac, *out[1:],
+        )  # fmt: skip
         self._generation = configuration.generation
         self._drift = None
 

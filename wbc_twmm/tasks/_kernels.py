@@ -1,0 +1,139 @@
+"""Compiled arithmetic of the tasks and the two-wheel stack (eq 29-31, 33, 37): numba ``njit(cache=True)`` kernels.
+
+The only implementation of each formula below: :class:`~wbc_twmm.tasks.CoMTask` and
+:class:`~wbc_twmm.tasks.ResonanceRatioTask` call :func:`com_task_update` and :func:`rrc_law` from their ``update``,
+``TaskStack._solve_fast`` calls :func:`prioritised_solve`, and the controller's fused tick
+(:mod:`wbc_twmm._controller_kernels`) calls the same functions. Pinocchio computes every kinematic quantity they
+take (COM, Jacobians); these kernels only combine them.
+
+Imported lazily (at the first task update or stack construction): ``import wbc_twmm.tasks`` does not import numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def com_task_update(
+    kp, kd, x_cmd, v_cmd, a_cmd, feedforward, com, origin, jac_com, jac_origin, rows, v, pos, jac, vel, err, rate, acc
+):
+    """The COM task's state and desired acceleration on its axes (eq 3-4, 28, 33), written into the out-arrays.
+
+    x = c(q) − o(q) and J = J_c − J_o on the rows ``rows`` (``origin``, ``jac_origin`` zero without an origin),
+    ẋ = J·v, and eq 33: ẍ_des = ẍ_cmd + K_hp·(x_cmd − x) + K_hv·(ẋ_cmd − ẋ) (ẍ_cmd added when ``feedforward``).
+
+    Args:
+        kp: K_hp per row [1/s²].
+        kd: K_hv per row [1/s].
+        x_cmd: target position per row [m].
+        v_cmd: target velocity per row [m/s].
+        a_cmd: feed-forward acceleration per row [m/s²].
+        feedforward: whether to add ``a_cmd``.
+        com: the subtree's COM [m], shape (3,).
+        origin: the reference joint's origin [m], shape (3,).
+        jac_com: J_c [m/rad], shape (3, nv).
+        jac_origin: the origin's Jacobian, linear rows first, shape (≥3, nv).
+        rows: the world axes of the task's rows (int array).
+        v: the velocity [rad/s], shape (nv,).
+        pos: out: x [m].
+        jac: out: J [m/rad], shape (dim, nv).
+        vel: out: ẋ [m/s].
+        err: out: x_cmd − x [m].
+        rate: out: ẋ_cmd − ẋ [m/s].
+        acc: out: ẍ_des [m/s²].
+    """
+    nv = v.shape[0]
+    for r in range(rows.shape[0]):
+        axis = rows[r]
+        pos[r] = com[axis] - origin[axis]
+        speed = 0.0
+        for j in range(nv):
+            jac[r, j] = jac_com[axis, j] - jac_origin[axis, j]
+            speed += jac[r, j] * v[j]
+        vel[r] = speed
+        err[r] = x_cmd[r] - pos[r]
+        rate[r] = v_cmd[r] - vel[r]
+        a = kp[r] * err[r]
+        if feedforward:
+            a = a_cmd[r] + a
+        acc[r] = a + kd[r] * rate[r]
+
+
+@njit(cache=True)
+def rrc_law(kp, kd, kr, q_cmd, v_cmd, q, v, tau, err, err_rate, acc):
+    """Eq 35-37 per row: q̈ = K_pn·(q_cmd − q) + K_vn·(q̇_cmd − q̇) − K_r·τ_reac [rad/s²] (zero rows: zero gains).
+
+    ``err``, ``err_rate`` receive q_cmd − q [rad] and q̇_cmd − q̇ [rad/s], ``acc`` the acceleration.
+    """
+    for i in range(acc.shape[0]):
+        err[i] = q_cmd[i] - q[i]
+        err_rate[i] = v_cmd[i] - v[i]
+        acc[i] = (kp[i] * err[i] + kd[i] * err_rate[i]) - kr[i] * tau[i]
+
+
+@njit(cache=True)
+def prioritised_solve(A, b, w_inv, phi, has_phi, project, eps2, x):
+    """One primary of 1-2 rows, then optionally a reference φ on every joint: eq 30 with eq 31 or eq 29.
+
+    x = J⁺·b (eq 30, J⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹, inverted in closed form), then x + φ (eq 31, ``project`` false) or
+    φ + J⁺·(b − J·φ) (eq 29's J⁺b + (I − J⁺J)·φ, the same vector with one product fewer, ``project`` true).
+    The gram matrix is inverted only when its smallest eigenvalue is at least ε² = ``eps2``: the undamped case of
+    :func:`~wbc_twmm.tasks.linalg.weighted_pinv` (same test); otherwise nothing is written.
+
+    Args:
+        A: J, shape (m, n), m = 1 or 2 (rows already scaled).
+        b: the primary's target, shape (m,).
+        w_inv: W⁻¹'s diagonal, shape (n,).
+        phi: φ [rad/s²], shape (n,), read when ``has_phi``.
+        has_phi: whether a reference φ follows the primary.
+        project: eq 29 (project φ) rather than eq 31 (add it).
+        eps2: ε², the smallest gram eigenvalue inverted without damping.
+        x: out: q̈ [rad/s²], shape (n,).
+
+    Returns:
+        Whether x was written (False: the primary is too close to a singularity, damping is needed).
+    """
+    m, n = A.shape
+    t0 = b[0]
+    t1 = b[1] if m > 1 else 0.0
+    if has_phi and project:
+        s0 = 0.0
+        s1 = 0.0
+        for j in range(n):
+            s0 += A[0, j] * phi[j]
+            if m > 1:
+                s1 += A[1, j] * phi[j]
+        t0 = t0 - s0
+        t1 = t1 - s1
+    if m == 1:
+        g = 0.0
+        for j in range(n):
+            g += A[0, j] * w_inv[j] * A[0, j]
+        if not g >= eps2:
+            return False
+        c0 = t0 / g
+        for j in range(n):
+            x[j] = (A[0, j] * w_inv[j]) * c0
+    else:
+        a = 0.0
+        c01 = 0.0
+        c = 0.0
+        for j in range(n):
+            jw0 = A[0, j] * w_inv[j]
+            a += jw0 * A[0, j]
+            c01 += jw0 * A[1, j]
+            c += (A[1, j] * w_inv[j]) * A[1, j]
+        if not 0.5 * (a + c) - math.hypot(0.5 * (a - c), c01) >= eps2:
+            return False
+        det = a * c - c01 * c01
+        k0 = (c * t0 - c01 * t1) / det
+        k1 = (a * t1 - c01 * t0) / det
+        for j in range(n):
+            x[j] = k0 * (A[0, j] * w_inv[j]) + k1 * (A[1, j] * w_inv[j])
+    if has_phi:
+        for j in range(n):
+            x[j] = x[j] + phi[j]
+    return True
