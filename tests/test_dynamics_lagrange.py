@@ -1,8 +1,11 @@
 """The Pinocchio model's rigid dynamics against an independent Lagrangian derivation (sympy).
 
 Generalised coordinates (θw, θ0, θ1, θ2, θ3) with the rolling constraint x = R·θw on flat ground: point masses m0..m3
-at the link tips, the wheel a rigid body of mass m_w and inertia I_w. L = T - U, eq (1)-(2) of the paper.
+at the link tips, the wheel a rigid body of mass m_w and inertia I_w. L = T - U, eq (1)-(2) of the paper. With the
+joint springs added, the same Lagrangian linearised gives the arm's modes (the reference for ``TwmmRobot.arm_modes``).
 """
+
+import functools
 
 import numpy as np
 import pinocchio as pin
@@ -13,7 +16,9 @@ from wbc_twmm import RobotParams, load_robot
 from wbc_twmm.params import longer
 
 
-def _lagrangian_model(p: RobotParams):
+@functools.cache
+def _lagrangian_terms(p: RobotParams):
+    """Coordinates, their rates, the kinetic energy T and the potential U (sympy expressions)."""
     tw, t0, t1, t2, t3 = sp.symbols("tw t0 t1 t2 t3")
     dq = sp.symbols("dtw dt0 dt1 dt2 dt3")
     coords = [tw, t0, t1, t2, t3]
@@ -36,6 +41,13 @@ def _lagrangian_model(p: RobotParams):
     for m, (px, pz) in zip(p.masses, positions, strict=True):
         T += sp.Rational(1, 2) * m * (ddt(px) ** 2 + ddt(pz) ** 2)
         U += m * g * pz
+    return coords, dq, T, U, ddt
+
+
+@functools.cache
+def _lagrangian_model(p: RobotParams):
+    """(M, Coriolis/centrifugal, gravity) as functions of (θw, θ0..θ3, θ̇w, θ̇0..θ̇3), from L = T − U."""
+    coords, dq, T, U, ddt = _lagrangian_terms(p)
     M = sp.hessian(T, dq)
     # Euler-Lagrange: M q̈ + (d/dt ∂T/∂q̇ - M q̈) - ∂T/∂q + ∂U/∂q = τ
     dTdq = sp.Matrix([sp.diff(T, c) for c in coords])
@@ -75,3 +87,42 @@ def test_reduced_rigid_dynamics_match_lagrangian(params):
         np.testing.assert_allclose(T.T @ M @ T, np.array(mass_fn(*args), dtype=float), atol=1e-9)
         np.testing.assert_allclose(T.T @ gravity, np.array(gravity_fn(*args), dtype=float).ravel(), atol=1e-9)
         np.testing.assert_allclose(T.T @ bias, np.array(coriolis_fn(*args), dtype=float).ravel(), atol=1e-9)
+
+
+@functools.cache
+def _lagrangian_gravity_stiffness(p: RobotParams):
+    """∂²U/∂q² as a function of (θw, θ0..θ3)."""
+    coords, _, _, U, _ = _lagrangian_terms(p)
+    return sp.lambdify(coords, sp.hessian(U, coords), "numpy")
+
+
+@pytest.mark.parametrize("params", [RobotParams(), longer()])
+def test_arm_modes_match_the_linearised_flexible_joint_lagrangian(params):
+    """All three arm modes against the Lagrangian with the joint springs, written here, not the library's.
+
+    Motors held and body clamped, the links hang on springs K_k (N·m/rad) from the motors: about a pose held in
+    static equilibrium (θm = q + K⁻¹·g), M_aa·δq̈ + (K + ∂²U/∂q_a²)·δq = 0, so ω² are the eigenvalues of
+    M_aa⁻¹(K + ∂²U/∂q_a²) (the arm block of the Lagrangian's mass matrix and of the potential's Hessian).
+    """
+    robot = load_robot(params)
+    mass_fn, _, _ = _lagrangian_model(params)
+    stiffness_fn = _lagrangian_gravity_stiffness(params)
+    K = np.diag([a.stiffness for a in params.arm])
+    poses = [
+        np.array([0.0, *params.nominal_arm_pose]),
+        np.array([0.1, 0.3, -0.8, 0.6]),
+        np.array([-0.2, 0.7, 0.4, -1.0]),
+    ]
+    for pose in poses:
+        M = np.array(mass_fn(0.0, *pose, *np.zeros(5)), dtype=float)[2:, 2:]
+        H = np.array(stiffness_fn(0.0, *pose), dtype=float)[2:, 2:]
+        expected = np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(M, K + H)).real))
+        got = robot.arm_modes(pose)
+        assert got.shape == (3,)
+        np.testing.assert_allclose(got, expected, rtol=1e-9)
+    # The stiffness argument: doubling every spring moves all three modes (the springs, not gravity, dominate).
+    pose = poses[0]
+    M = np.array(mass_fn(0.0, *pose, *np.zeros(5)), dtype=float)[2:, 2:]
+    H = np.array(stiffness_fn(0.0, *pose), dtype=float)[2:, 2:]
+    doubled = np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(M, 2 * K + H)).real))
+    np.testing.assert_allclose(robot.arm_modes(pose, stiffness=2 * np.diag(K)), doubled, rtol=1e-9)

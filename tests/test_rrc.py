@@ -3,6 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.signal import ss2tf
 
 from wbc_twmm import load_robot, rrc
 
@@ -31,6 +32,20 @@ def response(A, B, C, w):
     return np.array([C @ np.linalg.solve(1j * wk * np.eye(4) - A, B) for wk in w])
 
 
+def open_loop_resonances(ma, kf, kr):
+    """(ωm, ωa) of the two-mass loop without PD, from its state space alone (not from wbc_twmm.rrc).
+
+    ωm: the largest |pole| (the motor-side oscillation, eigenvalues of A); ωa: the antiresonance, the zeros ±jωa of
+    θm/θ̈ref (the numerator of scipy.signal.ss2tf's transfer function).
+    """
+    A, _, B_acc = two_mass_loop(ma, kf, kr, 0.0, 0.0)
+    num, _ = ss2tf(A, B_acc[:, None], np.array([[1.0, 0.0, 0.0, 0.0]]), np.zeros((1, 1)))
+    leading = np.argmax(np.abs(num[0]) > 1e-9 * np.abs(num[0]).max())  # ss2tf leaves round-off in front
+    zeros = np.roots(num[0][leading:])
+    assert zeros.size == 2 and np.max(np.abs(zeros.real)) < 1e-6 * np.max(np.abs(zeros))  # a pair ±jωa
+    return float(np.max(np.abs(np.linalg.eigvals(A)))), float(np.mean(np.abs(zeros)))
+
+
 @pytest.mark.parametrize("ma,kf", CASES)
 def test_design_gains_put_all_poles_at_minus_omega_a(ma, kf):
     gains = rrc.design_gains(ma, kf)
@@ -43,7 +58,11 @@ def test_design_gains_put_all_poles_at_minus_omega_a(ma, kf):
     A, _, _ = two_mass_loop(ma, kf, float(gains.kr), float(gains.kpn), float(gains.kvn))
     assert np.max(np.abs(np.linalg.eigvals(A) + wa)) / wa < 1e-3
     assert np.isclose(gains.resonance_ratio, np.sqrt(5.0))
-    assert np.isclose(gains.omega_m, np.sqrt(5.0) * wa)
+    # Eq 16-17 against the state space: with the designed Kr the open-loop pole is at √5 times the antiresonance.
+    omega_m, omega_a = open_loop_resonances(ma, kf, float(gains.kr))
+    assert np.isclose(omega_a, wa, rtol=1e-9)
+    assert np.isclose(gains.omega_m, omega_m, rtol=1e-9)
+    assert np.isclose(omega_m / omega_a, np.sqrt(5.0), rtol=1e-9)
 
 
 def test_design_gains_is_vectorised_per_joint():
@@ -90,14 +109,14 @@ def test_transfer_functions_match_state_space(seed):
     assert np.allclose(np.polyval(num, 1j * w) / np.polyval(den, 1j * w), response(A, B_cmd, c_arm, w))
 
 
-def test_resonances_from_open_loop_poles_and_zeros():
-    ma, kf, kr = 0.2, 50.0, 7.0
-    A_open, _, _ = two_mass_loop(ma, kf, kr, 0.0, 0.0)
-    # The open-loop motor-side oscillation (non-zero eigenvalues) is at ωm; the arm alone (motor held) at ωa.
-    nonzero = np.abs(np.linalg.eigvals(A_open))
-    assert np.isclose(np.max(nonzero), rrc.motor_resonance(ma, kf, kr))
-    assert np.isclose(np.sqrt(kf / ma), rrc.arm_resonance(ma, kf))
-    assert np.isclose(rrc.resonance_ratio(ma, kr), rrc.motor_resonance(ma, kf, kr) / rrc.arm_resonance(ma, kf))
+@pytest.mark.parametrize("ma,kf,kr", [(0.2, 50.0, 7.0), (0.0162, 10.0, 100.0), (0.254, 160.0, 0.5)])
+def test_resonances_from_open_loop_poles_and_zeros(ma, kf, kr):
+    # ωm from the poles of the state space, ωa from the zeros of θm/θ̈ref (the arm alone, motor held), and their
+    # ratio: each against wbc_twmm.rrc's formula (eq 15-17).
+    omega_m, omega_a = open_loop_resonances(ma, kf, kr)
+    assert np.isclose(rrc.motor_resonance(ma, kf, kr), omega_m, rtol=1e-9)
+    assert np.isclose(rrc.arm_resonance(ma, kf), omega_a, rtol=1e-9)
+    assert np.isclose(rrc.resonance_ratio(ma, kr), omega_m / omega_a, rtol=1e-9)
 
 
 def test_without_reaction_feedback_the_arm_mode_is_undamped():

@@ -81,7 +81,8 @@ def test_whole_body_com_task_on_panda_against_finite_differences(panda):
     q = PANDA_HOME + 0.2 * rng.standard_normal(panda.nq)
     v = rng.standard_normal(panda.nv)
     config = Configuration(panda, q, v)
-    task = CoMTask(panda, axes="zx", kp=1.0)  # reordered axes
+    kp, kd = 4.0, 3.0
+    task = CoMTask(panda, axes="zx", kp=kp, kd=kd)  # reordered axes
     task.set_target([0.3, 0.1])
     task.update(config)
     data = panda.createData()
@@ -95,7 +96,10 @@ def test_whole_body_com_task_on_panda_against_finite_differences(panda):
     hh = 1e-4
     np.testing.assert_allclose(task.drift, (com(q + hh * v) - 2 * com(q) + com(q - hh * v)) / hh**2, atol=1e-5)
     np.testing.assert_allclose(task.error, np.array([0.3, 0.1]) - com(q), atol=1e-12)
-    np.testing.assert_allclose(task.acceleration, task.error - 0.0 * task.error_rate, atol=1e-12)
+    # The PD law with a still target: kp·e − kd·J·v, e and J·v from the finite differences, not from the task.
+    expected = kp * (np.array([0.3, 0.1]) - com(q)) - kd * (jac_fd @ v)
+    assert np.abs(kd * (jac_fd @ v)).max() > 0.1  # the damping term is not negligible
+    np.testing.assert_allclose(task.acceleration, expected, atol=1e-7)
 
 
 def test_com_relative_to_another_joint_against_finite_differences(panda):
