@@ -180,8 +180,10 @@ def test_plucked_arm_rings_at_the_documented_frequency():
     n = 16 * len(signal)
     spectrum = np.abs(np.fft.rfft(signal * np.hanning(len(signal)), n=n))
     frequencies = 2 * np.pi * np.fft.rfftfreq(n, plant.dt)
-    low = frequencies < 30.0  # the lowest mode (the next is at ~40 rad/s)
+    modes = load_robot(base).arm_modes(np.array([0.0, *base.nominal_arm_pose]))  # the linearised arm, motors held
+    low = frequencies < 0.5 * (modes[0] + modes[1])  # the lowest mode
     peak = frequencies[low][np.argmax(spectrum[low])]
+    assert peak == pytest.approx(modes[0], rel=0.01)  # measured: 14.923 rad/s against 14.966 (0.3%)
     assert peak == pytest.approx(documented, rel=0.05)
 
 
