@@ -14,41 +14,45 @@
 ``examples/rough_floor.py`` is :func:`rough_floor_main` and ``examples/parameter_variation.py`` is
 :func:`paper_sim_main`: the same code as ``run rough-floor`` and ``run paper-sim``.
 
+This module is the command line only: what it prints and writes comes from the library (:mod:`wbc_twmm.report`,
+:mod:`wbc_twmm.logs`, :mod:`wbc_twmm.outputs`, :mod:`wbc_twmm.viewer`, :mod:`wbc_twmm.plots`). It imports nothing
+but the standard library at module level: ``wbc-twmm --help`` loads no numerical package, and each command imports
+what it needs when it runs (``bench/cli_startup.py`` measures it).
+
+Outputs: ``run`` and ``plot`` write their files as one set (:mod:`wbc_twmm.outputs`): staged beside the output
+folder and swapped in when complete, with a manifest ``runset.json``; an interrupted or failed run leaves the
+earlier set as it was. The output folder is checked before any simulation.
+
 Exit status: 0 done (also when a run fell: its status is in the table and in ``summary.json``), 1 an unusable log
-file or a failed benchmark, 2 bad arguments (one line on stderr), 130 interrupted.
+file, a failed benchmark or a failed write (one line on stderr), 2 bad arguments or an unusable output path (one
+line on stderr, before any simulation), 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM, at any stage, the
+imports included (one line on stderr, no traceback). ``replay --serve`` stops serving on SIGINT or SIGTERM with 0.
+
+Adding a command: a module with ``register(commands)``, where ``commands`` is the parser's subcommand action,
+calls ``commands.add_parser(NAME, help=..., configure=FUNCTION)``: ``FUNCTION(parser)`` adds the arguments and
+``parser.set_defaults(handler=COMMAND)``; it runs only when NAME is on the command line (so ``wbc-twmm --help``
+stays fast), and ``COMMAND(args) -> int`` returns the exit status (raise :class:`UsageError` for a bad argument
+found late). List the module in :data:`COMMAND_MODULES`; it is imported to build the parser, so it must import only
+the standard library at module level. The handler runs under this module's signal handling: SIGINT and SIGTERM
+raise :class:`Interrupted` (a ``KeyboardInterrupt``). An option of ``run rough-floor`` goes in
+:func:`_add_rough_floor_arguments` and is read in :func:`run_rough_floor`.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
-import http.server
-import json
+import contextlib
+import errno
+import importlib
 import math
+import signal
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, replace
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-
-import numpy as np
-
-from .balance import DriveProfile
-from .certificate import Certificate, closed_loop_eigenvalues
-from .controller import METHODS, WholeBodyController
-from .gains import Gains, designed, table_vi, table_vii
-from .logs import LogFormatError, RunLog, atomic_write_text, load_log, log_terrain
-from .model import load_robot
-from .plant import SensorParams
-from .plots import parameter_variation_figures, rough_floor_figures
-from .report import compare_rrc, format_table, json_ready, run_metrics
-from .rrc import characteristic_polynomial, effective_arm_inertia, motor_resonance, resonance_ratio
-from .scenarios import PAPER_LINES, ROUGH_FLOOR_DURATION, paper_simulation, rough_floor
-from .terrain import Terrain, random_rough_floor
-from .terrain import rough_floor as default_rough_floor
-from .viewer import DEFAULT_FPS, LiveViewer, save_log_replay
-from .wheel import closed_loop_eigenvalues as wheel_loop_eigenvalues
+from types import FrameType
+from typing import Any
 
 NOISE = {"body_angle_noise": 2.0e-4, "body_rate_noise": 2.0e-3}
 """Sensor noise of ``--noise``: inclinometer 0.2 mrad and gyro 2 mrad/s standard deviations (Gaussian)."""
@@ -61,12 +65,101 @@ ROUGH_FLOOR_RUNS = (("with_rrc", "with RRC", True), ("without_rrc", "without RRC
 BENCHMARKS = {"plant": "plant_step.py", "controller": "controller_tick.py", "stack": "stack_tick.py"}
 """``bench --only`` name -> script in the repository's ``bench/`` folder."""
 
+COMMAND_MODULES: tuple[str, ...] = ()
+"""Modules whose ``register(commands)`` adds a subcommand (see the module docstring)."""
+
+EXIT_INTERRUPTED = {signal.SIGINT: 130, signal.SIGTERM: 143}
+"""Exit status of a run stopped by a signal: 128 + its number."""
+
 _BENCH_DIR = Path(__file__).resolve().parents[1] / "bench"
+_PORT_MAX = 65535
+
+
+# -- signals --------------------------------------------------------------------------------------------------------
+class Interrupted(KeyboardInterrupt):
+    """Raised in the main thread by SIGINT or SIGTERM while a command runs.
+
+    Attributes:
+        signum: the signal's number.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_interrupt() -> Iterator[None]:
+    """SIGINT and SIGTERM raise :class:`Interrupted` in this block; a second signal is ignored (cleanup runs)."""
+    received: list[int] = []
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        received.append(signum)
+        if len(received) == 1:
+            raise Interrupted(signum)
+
+    try:
+        previous = {s: signal.signal(s, handler) for s in EXIT_INTERRUPTED}
+    except ValueError:  # not the main thread: leave the signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+class UsageError(Exception):
+    """A bad argument found after parsing (exit status 2, one line on stderr)."""
+
+
+class CommandError(Exception):
+    """A command that cannot do its work, e.g. an unusable log (exit status 1, one line on stderr)."""
+
+
+@contextlib.contextmanager
+def _log_errors() -> Iterator[None]:
+    """A :class:`~wbc_twmm.logs.LogFormatError` in this block becomes a :class:`CommandError`."""
+    from .logs import LogFormatError
+
+    try:
+        yield
+    except LogFormatError as err:
+        raise CommandError(str(err)) from None
 
 
 # -- argument parsing ---------------------------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr (and exit status 2)."""
+    """An argument parser whose errors are one line on stderr (and exit status 2), configured on first use.
+
+    Args:
+        configure: ``f(parser)`` that adds the arguments; called once, before the parser parses or prints help.
+    """
+
+    def __init__(self, *args: Any, configure: Callable[[argparse.ArgumentParser], None] | None = None, **kw: Any):
+        super().__init__(*args, **kw)
+        self._configure = configure
+
+    def _configured(self) -> None:
+        configure, self._configure = self._configure, None
+        if configure is not None:
+            configure(self)
+
+    def parse_known_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> Any:
+        """Configure, then parse."""
+        self._configured()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self) -> str:
+        """Configure, then format the help."""
+        self._configured()
+        return super().format_help()
+
+    def format_usage(self) -> str:
+        """Configure, then format the usage line."""
+        self._configured()
+        return super().format_usage()
 
     def error(self, message: str) -> None:  # type: ignore[override]
         """Print ``PROG: error: MESSAGE (see PROG --help)`` and exit with status 2."""
@@ -85,6 +178,8 @@ def parse_plates(text: str) -> list[tuple[float, float, float]]:
         ValueError: a plate that is not three numbers, a non-positive length or thickness, overlapping plates, a
             seed that is not an integer.
     """
+    from .terrain import Terrain, random_rough_floor
+
     text = text.strip()
     if text in ("", "flat"):
         return []
@@ -148,7 +243,35 @@ def _non_negative_float_type(text: str) -> float:
     return value
 
 
+def _seed_type(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
+def _port_type(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= value <= _PORT_MAX:
+        raise argparse.ArgumentTypeError(f"must be a port number in 0..{_PORT_MAX} (0: any free one), got {text!r}")
+    return value
+
+
+def _path_type(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return Path(text).expanduser()
+
+
 def _lines_type(text: str) -> list[int]:
+    from .scenarios import PAPER_LINES
+
     try:
         lines = [int(item) for item in text.split(",")]
     except ValueError:
@@ -160,8 +283,16 @@ def _lines_type(text: str) -> list[int]:
 
 
 def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
+    from .controller import METHODS
+    from .gains import Gains
+    from .scenarios import ROUGH_FLOOR_DURATION
+
     p.add_argument(
-        "--out", type=Path, default=Path("out/rough_floor"), metavar="DIR", help="output folder (default: %(default)s)"
+        "--out",
+        type=_path_type,
+        default=Path("out/rough_floor"),
+        metavar="DIR",
+        help="output folder (default: %(default)s)",
     )
     p.add_argument(
         "--plates",
@@ -213,9 +344,17 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     which = p.add_mutually_exclusive_group()
     which.add_argument("--no-rrc", action="store_true", help="only the run without resonance ratio control")
     which.add_argument("--rrc-only", action="store_true", help="only the run with resonance ratio control")
-    p.add_argument("--view", action="store_true", help="live Meshcat view (prints its URL; paced to real time)")
     p.add_argument(
-        "--seed", type=int, default=0, metavar="N", help="seed of the sensor noise of --noise (default: %(default)s)"
+        "--view",
+        action="store_true",
+        help="live Meshcat view (prints its URL; paced to real time; if it fails, the run goes on without it)",
+    )
+    p.add_argument(
+        "--seed",
+        type=_seed_type,
+        default=0,
+        metavar="N",
+        help="seed of the sensor noise of --noise, >= 0 (default: %(default)s)",
     )
     p.add_argument(
         "--noise",
@@ -223,11 +362,19 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
         help="small sensor noise: inclinometer 0.2 mrad, gyro 2 mrad/s (default: noise-free sensors)",
     )
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    p.set_defaults(handler=run_rough_floor)
 
 
 def _add_paper_sim_arguments(p: argparse.ArgumentParser) -> None:
+    from .controller import METHODS
+    from .scenarios import PAPER_LINES, ROUGH_FLOOR_DURATION
+
     p.add_argument(
-        "--out", type=Path, default=Path("out/paper_sim"), metavar="DIR", help="output folder (default: %(default)s)"
+        "--out",
+        type=_path_type,
+        default=Path("out/paper_sim"),
+        metavar="DIR",
+        help="output folder (default: %(default)s)",
     )
     p.add_argument(
         "--lines",
@@ -239,6 +386,38 @@ def _add_paper_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=_duration_type, default=ROUGH_FLOOR_DURATION, metavar="S", help="[s]")
     p.add_argument("--method", choices=METHODS, default="paper", help="task-stack method (default: %(default)s)")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    p.set_defaults(handler=run_paper_sim)
+
+
+def _add_replay_arguments(p: argparse.ArgumentParser) -> None:
+    from .viewer import DEFAULT_FPS
+
+    p.add_argument("log", type=Path, metavar="LOG.npz", help="a log written by 'wbc-twmm run' (with its .json)")
+    p.add_argument("--out", type=_path_type, default=None, help="the .html file (default: LOG.html next to the log)")
+    p.add_argument("--fps", type=_positive_float_type, default=DEFAULT_FPS, help="frames per second [1/s]")
+    p.add_argument(
+        "--serve", action="store_true", help="serve the page (only it) on http://127.0.0.1:PORT/ until Ctrl-C"
+    )
+    p.add_argument(
+        "--port", type=_port_type, default=8765, help="port of --serve (0: any free one; default %(default)s)"
+    )
+    p.set_defaults(handler=replay_command)
+
+
+def _add_plot_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("logs", type=Path, nargs="+", metavar="LOG.npz", help="logs to draw on the same figures")
+    p.add_argument("--out", type=_path_type, default=None, help="output folder (default: LOG_plots next to the log)")
+    p.set_defaults(handler=plot_command)
+
+
+def _add_analyze_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-certificate", dest="certificate", action="store_false", help="skip the certificate")
+    p.set_defaults(handler=analyze_command)
+
+
+def _add_bench_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--only", choices=sorted(BENCHMARKS), action="append", help="run only this one (repeatable)")
+    p.set_defaults(handler=bench_command)
 
 
 _EXAMPLES = """examples:
@@ -247,11 +426,62 @@ _EXAMPLES = """examples:
   wbc-twmm run paper-sim --lines 1,4            Figs 11-12, nominal robot with and without RRC
   wbc-twmm plot out/rough_floor/with_rrc.npz    Figs 13-18 of one log
   wbc-twmm replay out/rough_floor/with_rrc.npz  the HTML replay of one log
-  wbc-twmm analyze                              gains and closed-loop eigenvalues"""
+  wbc-twmm analyze                              gains and closed-loop eigenvalues
+
+exit status: 0 done, 1 unusable log or failed write, 2 bad arguments, 130 SIGINT, 143 SIGTERM"""
+
+
+def _register_builtin(commands: argparse._SubParsersAction) -> None:
+    """The commands of this module: run (rough-floor, paper-sim), replay, plot, analyze, bench."""
+    run = commands.add_parser("run", help="run a study, write its logs, table, figures", description="Run a study.")
+    studies = run.add_subparsers(dest="study", required=True, metavar="STUDY", parser_class=_Parser)
+    studies.add_parser(
+        "rough-floor",
+        help="Section VII: 3.8 m over iron plates, with and without RRC (Figs 13-18)",
+        description="The rough-floor study (paper Section VII, Figs 13-18): runs with and without resonance ratio "
+        "control, prints the metrics, writes with_rrc/without_rrc .npz/.json, summary.json, the figures, "
+        "replay.html and runset.json to --out, as one set (the earlier set stays until the new one is complete).",
+        configure=_add_rough_floor_arguments,
+    )
+    studies.add_parser(
+        "paper-sim",
+        help="Section VI: lines 1-4 of Figs 11-12 (parameter variation)",
+        description="The parameter-variation simulation (paper Section VI, Figs 11-12): the nominal, heavier and "
+        "longer robots with RRC and the nominal one without; writes line_N .npz/.json, summary.json, the figures "
+        "and runset.json, as one set.",
+        configure=_add_paper_sim_arguments,
+    )
+    commands.add_parser(
+        "replay",
+        help="write (or serve) the self-contained HTML replay of a log",
+        description="Write a self-contained Meshcat HTML replay of LOG.npz (opens offline in a browser); "
+        "--serve also serves that page, and nothing else, on 127.0.0.1.",
+        configure=_add_replay_arguments,
+    )
+    commands.add_parser(
+        "plot",
+        help="figures (Figs 13-18 style) of one or more logs",
+        description="Draw Figs 13-18 (COG x/z, wheel, link angles) of the logs, one colour per log, as PNGs "
+        "(written as one set, with runset.json).",
+        configure=_add_plot_arguments,
+    )
+    commands.add_parser(
+        "analyze",
+        help="designed gains, RRC design, wheel-loop and closed-loop eigenvalues",
+        description="Print the designed gains, the per-joint RRC design (eq 15-20), the passive-joint loop's "
+        "eigenvalues for Tables VI/VII and the designed gains (eq 38-42), and the full closed-loop certificate.",
+        configure=_add_analyze_arguments,
+    )
+    commands.add_parser(
+        "bench",
+        help="run the benchmarks in bench/",
+        description="Run the benchmarks of the repository's bench/ folder (plant step, controller tick, stack tick).",
+        configure=_add_bench_arguments,
+    )
 
 
 def build_parser(prog: str = "wbc-twmm") -> argparse.ArgumentParser:
-    """The ``wbc-twmm`` argument parser with its subcommands."""
+    """The ``wbc-twmm`` argument parser with its subcommands (each configured when it is used)."""
     parser = _Parser(
         prog=prog,
         description="Whole-body control of a two-wheel mobile manipulator: run the paper's studies, replay and plot\n"
@@ -259,86 +489,21 @@ def build_parser(prog: str = "wbc-twmm") -> argparse.ArgumentParser:
         epilog=_EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    run = commands.add_parser("run", help="run a study, write its logs, table, figures", description="Run a study.")
-    studies = run.add_subparsers(dest="study", required=True, metavar="STUDY")
-    rough = studies.add_parser(
-        "rough-floor",
-        help="Section VII: 3.8 m over iron plates, with and without RRC (Figs 13-18)",
-        description="The rough-floor study (paper Section VII, Figs 13-18): runs with and without resonance ratio "
-        "control, prints the metrics, writes with_rrc/without_rrc .npz/.json, summary.json, the figures and "
-        "replay.html to --out.",
-    )
-    _add_rough_floor_arguments(rough)
-    rough.set_defaults(handler=run_rough_floor)
-    paper = studies.add_parser(
-        "paper-sim",
-        help="Section VI: lines 1-4 of Figs 11-12 (parameter variation)",
-        description="The parameter-variation simulation (paper Section VI, Figs 11-12): the nominal, heavier and "
-        "longer robots with RRC and the nominal one without; writes line_N .npz/.json, summary.json and the figures.",
-    )
-    _add_paper_sim_arguments(paper)
-    paper.set_defaults(handler=run_paper_sim)
-
-    replay = commands.add_parser(
-        "replay",
-        help="write (or serve) the self-contained HTML replay of a log",
-        description="Write a self-contained Meshcat HTML replay of LOG.npz (opens offline in a browser); "
-        "--serve also serves it on 127.0.0.1.",
-    )
-    replay.add_argument("log", type=Path, metavar="LOG.npz", help="a log written by 'wbc-twmm run' (with its .json)")
-    replay.add_argument("--out", type=Path, default=None, help="the HTML file (default: LOG.html next to the log)")
-    replay.add_argument("--fps", type=_positive_float_type, default=DEFAULT_FPS, help="frames per second [1/s]")
-    replay.add_argument("--serve", action="store_true", help="serve the replay on http://127.0.0.1:PORT/ until Ctrl-C")
-    replay.add_argument("--port", type=int, default=8765, help="port of --serve (0: any free one; default %(default)s)")
-    replay.set_defaults(handler=replay_command)
-
-    plot = commands.add_parser(
-        "plot",
-        help="figures (Figs 13-18 style) of one or more logs",
-        description="Draw Figs 13-18 (COG x/z, wheel, link angles) of the logs, one colour per log, as PNGs.",
-    )
-    plot.add_argument("logs", type=Path, nargs="+", metavar="LOG.npz", help="logs to draw on the same figures")
-    plot.add_argument("--out", type=Path, default=None, help="output folder (default: LOG_plots next to the log)")
-    plot.set_defaults(handler=plot_command)
-
-    analyze = commands.add_parser(
-        "analyze",
-        help="designed gains, RRC design, wheel-loop and closed-loop eigenvalues",
-        description="Print the designed gains, the per-joint RRC design (eq 15-20), the passive-joint loop's "
-        "eigenvalues for Tables VI/VII and the designed gains (eq 38-42), and the full closed-loop certificate.",
-    )
-    analyze.add_argument("--no-certificate", dest="certificate", action="store_false", help="skip the certificate")
-    analyze.set_defaults(handler=analyze_command)
-
-    bench = commands.add_parser(
-        "bench",
-        help="run the benchmarks in bench/",
-        description="Run the benchmarks of the repository's bench/ folder (plant step, controller tick, stack tick).",
-    )
-    bench.add_argument("--only", choices=sorted(BENCHMARKS), action="append", help="run only this one (repeatable)")
-    bench.set_defaults(handler=bench_command)
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    _register_builtin(commands)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(commands)
     return parser
 
 
 # -- studies --------------------------------------------------------------------------------------------------------
-def _live_view_callback(viewer: LiveViewer) -> Callable:
-    """``on_tick`` that shows ~30 frames per simulated second, paced so that simulated time runs at real time."""
-    start = time.monotonic()
-
-    def on_tick(plant, controller) -> None:
-        state = controller.last
-        if viewer.maybe_display(plant.t, plant.q, cog=state.cog_measured, cog_cmd=state.cog_command):
-            ahead = plant.t - (time.monotonic() - start)
-            if ahead > 0.0:
-                time.sleep(ahead)
-
-    return on_tick
-
-
-def _rough_floor_gains(args: argparse.Namespace) -> Gains | None:
+def _rough_floor_gains(args: argparse.Namespace) -> Any:
     """The designed gains with the options of ``run rough-floor``; ``None`` when none is given (the default)."""
+    from dataclasses import replace
+
+    from .gains import designed
+    from .model import load_robot
+
     options: dict = {}
     if args.kvd_hf is not None:
         options.update(kvd_hf=args.kvd_hf, kvd_hf_corner=args.kvd_hf_corner)
@@ -351,136 +516,272 @@ def _rough_floor_gains(args: argparse.Namespace) -> Gains | None:
     return replace(designed(load_robot()), **options) if options else None
 
 
+def _check_duration(duration: float, gains: Any, plant: Any) -> None:
+    """``--duration`` gives at least one log row and a log that fits in memory (before any simulation)."""
+    from .gains import Gains
+    from .simulation import log_rows
+
+    try:
+        log_rows(duration, (gains or Gains()).period, plant.truth_row_size)
+    except ValueError as err:
+        raise UsageError(f"argument --duration: {err}") from None
+
+
+def _rough_floor_files() -> set[str]:
+    from .plots import ROUGH_FLOOR_FIGURES
+
+    logs = {f"{stem}{suffix}" for stem, _, _ in ROUGH_FLOOR_RUNS for suffix in (".npz", ".json")}
+    return logs | {f"{stem}.png" for stem in ROUGH_FLOOR_FIGURES} | {"summary.json", "replay.html"}
+
+
+def _output_set(out: Path, kind: str, names: set[str], manifest: bool = True) -> Any:
+    from .outputs import OutputPathError, OutputSet
+
+    try:
+        return OutputSet(out, kind, names, command=sys.argv, manifest=manifest)
+    except OutputPathError as err:
+        raise UsageError(f"argument --out: {err}") from None
+
+
+def _write_summary(folder: Path, summary: dict) -> Path:
+    import json
+
+    from .logs import atomic_write_text
+    from .report import json_ready
+
+    path = folder / "summary.json"
+    return atomic_write_text(path, json.dumps(json_ready(summary), indent=2, allow_nan=False) + "\n")
+
+
+def _open_viewer(terrain: Any) -> Any:
+    """A live viewer of the rough-floor run, or ``None`` (with a one-line warning) if it cannot start."""
+    from .balance import DriveProfile
+    from .model import load_robot
+    from .viewer import LiveViewer, ViewerError
+
+    try:
+        viewer = LiveViewer(load_robot(), terrain, x_span=(0.0, DriveProfile().distance))
+    except (ViewerError, OSError) as err:
+        print(f"warning: no live viewer ({str(err).splitlines()[0]}); the run goes on without it", file=sys.stderr)
+        return None
+    print(f"live viewer: {viewer.url}", flush=True)
+    return viewer
+
+
 def run_rough_floor(args: argparse.Namespace) -> int:
     """The rough-floor study (``run rough-floor`` and ``examples/rough_floor.py``); see the module docstring."""
-    out: Path = args.out
-    terrain = default_rough_floor() if args.plates is None else Terrain(args.plates)
-    sensors = SensorParams(seed=args.seed, inclinometer_height=args.accelerometer, **(NOISE if args.noise else {}))
-    runs = [r for r in ROUGH_FLOOR_RUNS if not (args.no_rrc and r[2]) and not (args.rrc_only and not r[2])]
-    gains = _rough_floor_gains(args)
-    viewer = None
-    if args.view:
-        viewer = LiveViewer(load_robot(), terrain, x_span=(0.0, DriveProfile().distance))
-        print(f"live viewer: {viewer.url}", flush=True)
-    logs: dict[str, RunLog] = {}
-    written: list[Path] = []
-    try:
-        for stem, label, rrc in runs:
-            log = rough_floor(
-                rrc=rrc,
-                plates=terrain,
-                method=args.method,
-                duration=args.duration,
-                gains=gains,
-                sensors=sensors,
-                progress=label if args.progress else False,
-                on_tick=None if viewer is None else _live_view_callback(viewer),
+    from dataclasses import asdict
+
+    outputs = _output_set(args.out, "rough_floor", _rough_floor_files())
+    with outputs:
+        from .model import load_robot
+        from .plant import Plant, SensorParams
+        from .plots import rough_floor_figures
+        from .report import compare_rrc, format_table, run_metrics
+        from .scenarios import rough_floor
+        from .terrain import Terrain
+        from .terrain import rough_floor as default_rough_floor
+        from .viewer import live_view_callback, save_log_replay
+
+        terrain = default_rough_floor() if args.plates is None else Terrain(args.plates)
+        sensors = SensorParams(seed=args.seed, inclinometer_height=args.accelerometer, **(NOISE if args.noise else {}))
+        runs = [r for r in ROUGH_FLOOR_RUNS if not (args.no_rrc and r[2]) and not (args.rrc_only and not r[2])]
+        gains = _rough_floor_gains(args)
+        _check_duration(args.duration, gains, Plant(load_robot(), terrain=terrain, sensors=sensors))
+        folder = outputs.path
+        viewer = _open_viewer(terrain) if args.view else None
+        logs = {}
+        try:
+            for stem, label, rrc in runs:
+                log = rough_floor(
+                    rrc=rrc,
+                    plates=terrain,
+                    method=args.method,
+                    duration=args.duration,
+                    gains=gains,
+                    sensors=sensors,
+                    progress=label if args.progress else False,
+                    on_tick=None if viewer is None else live_view_callback(viewer),
+                )
+                log.metadata.update({"label": label, "sensors": asdict(sensors), "noise": args.noise})
+                log.save(folder / stem)
+                logs[label] = log
+            if viewer is not None and viewer.is_open and sys.stdin.isatty():
+                input(f"runs done; the live viewer stays at {viewer.url} until you press Enter ")
+        finally:
+            if viewer is not None:
+                viewer.close()
+        results = {label: run_metrics(log) for label, log in logs.items()}
+        print(format_table(results))
+        summary = {
+            "scenario": "rough_floor",
+            "duration": args.duration,
+            "method": args.method,
+            "terrain": terrain.as_list(),
+            "sensors": asdict(sensors),
+            "runs": {stem: results[label] for stem, label, _ in runs},
+        }
+        if len(results) == 2:
+            comparison = compare_rrc(results["with RRC"], results["without RRC"])
+            summary.update(comparison)
+            reduction = comparison["vibration_reduction_percent"]
+            print(
+                f"vibration reduction by RRC: x {reduction['x']:.1f} %, z {reduction['z']:.1f} %; "
+                f"arrival with RRC not slower: {comparison['arrival_not_slower']}"
             )
-            log.metadata.update({"label": label, "sensors": asdict(sensors), "noise": args.noise})
-            written += log.save(out / stem)
-            logs[label] = log
-        if viewer is not None and sys.stdin.isatty():
-            input(f"runs done; the live viewer stays at {viewer.url} until you press Enter ")
-    finally:
-        if viewer is not None:
-            viewer.close()
-    results = {label: run_metrics(log) for label, log in logs.items()}
-    print(format_table(results))
-    summary = {
-        "scenario": "rough_floor",
-        "duration": args.duration,
-        "method": args.method,
-        "terrain": terrain.as_list(),
-        "sensors": asdict(sensors),
-        "runs": {stem: results[label] for stem, label, _ in runs},
-    }
-    if len(results) == 2:
-        comparison = compare_rrc(results["with RRC"], results["without RRC"])
-        summary.update(comparison)
-        reduction = comparison["vibration_reduction_percent"]
-        print(
-            f"vibration reduction by RRC: x {reduction['x']:.1f} %, z {reduction['z']:.1f} %; "
-            f"arrival with RRC not slower: {comparison['arrival_not_slower']}"
-        )
-    summary_path = out / "summary.json"
-    atomic_write_text(summary_path, json.dumps(json_ready(summary), indent=2, allow_nan=False) + "\n")
-    written.append(summary_path)
-    written += rough_floor_figures(logs, out)
-    replayed = logs.get("with RRC") or next(iter(logs.values()))
-    written.append(save_log_replay(replayed, out / "replay.html", terrain))
-    print(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
+        _write_summary(folder, summary)
+        rough_floor_figures(logs, folder)
+        replayed = logs.get("with RRC") or next(iter(logs.values()))
+        save_log_replay(replayed, folder / "replay.html", terrain)
+        written = outputs.commit()
+    print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written))
     return 0
 
 
 def run_paper_sim(args: argparse.Namespace) -> int:
     """The parameter-variation study (``run paper-sim`` and ``examples/parameter_variation.py``)."""
-    out: Path = args.out
-    logs: dict[str, RunLog] = {}
-    stems: dict[str, str] = {}
-    written: list[Path] = []
-    for line in args.lines:
-        label = f"line {line}: {PAPER_LINES[line][0]}"
-        log = paper_simulation(line, args.duration, args.method, progress=label if args.progress else False)
-        stems[label] = f"line_{line}"
-        written += log.save(out / stems[label])
-        logs[label] = log
-    results = {label: run_metrics(log) for label, log in logs.items()}
-    print(format_table(results))
-    summary = {
-        "scenario": "paper_simulation",
-        "duration": args.duration,
-        "method": args.method,
-        "runs": {stems[label]: {"label": label, **results[label]} for label in logs},
-    }
-    summary_path = out / "summary.json"
-    atomic_write_text(summary_path, json.dumps(json_ready(summary), indent=2, allow_nan=False) + "\n")
-    written.append(summary_path)
-    written += parameter_variation_figures(logs, out)
-    print(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
+    from .gains import Gains
+    from .model import load_robot
+    from .plant import Plant
+    from .plots import PARAMETER_VARIATION_FIGURES, parameter_variation_figures
+    from .report import format_table, run_metrics
+    from .scenarios import PAPER_LINES, paper_simulation
+
+    names = {f"line_{line}{suffix}" for line in PAPER_LINES for suffix in (".npz", ".json")}
+    names |= {f"{stem}.png" for stem in PARAMETER_VARIATION_FIGURES} | {"summary.json"}
+    outputs = _output_set(args.out, "paper_simulation", names)
+    with outputs:
+        _check_duration(args.duration, Gains(), Plant(load_robot()))
+        logs = {}
+        stems: dict[str, str] = {}
+        for line in args.lines:
+            label = f"line {line}: {PAPER_LINES[line][0]}"
+            log = paper_simulation(line, args.duration, args.method, progress=label if args.progress else False)
+            stems[label] = f"line_{line}"
+            log.save(outputs.path / stems[label])
+            logs[label] = log
+        results = {label: run_metrics(log) for label, log in logs.items()}
+        print(format_table(results))
+        summary = {
+            "scenario": "paper_simulation",
+            "duration": args.duration,
+            "method": args.method,
+            "runs": {stems[label]: {"label": label, **results[label]} for label in logs},
+        }
+        _write_summary(outputs.path, summary)
+        parameter_variation_figures(logs, outputs.path)
+        written = outputs.commit()
+    print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written))
     return 0
 
 
 # -- logs -----------------------------------------------------------------------------------------------------------
+def _check_html_path(path: Path) -> None:
+    """``replay --out``: an .html file in a folder where a file can be created (probed before any work)."""
+    if path.suffix.lower() not in (".html", ".htm"):
+        raise UsageError(f"argument --out: must name an .html file, got {str(path)!r}")
+    if path.is_dir():
+        raise UsageError(f"argument --out: {path} is a folder")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path.parent):
+            pass
+    except OSError as err:
+        raise UsageError(f"argument --out: cannot write in {path.parent}: {err.strerror or err}") from None
+
+
+def _page_server(port: int) -> Any:
+    """A loopback HTTP server on ``port`` that will serve one page (bound now, so a busy port fails before work)."""
+    import http.server
+
+    class PageHandler(http.server.BaseHTTPRequestHandler):
+        """Serves ``server.page`` at ``/`` and ``/NAME``; anything else is 404 (no listing of its folder)."""
+
+        def _send(self, body: bool) -> None:
+            page, name = self.server.page  # type: ignore[attr-defined]
+            path = self.path.split("?", 1)[0].split("#", 1)[0]
+            if path not in ("/", f"/{name}"):
+                self.send_error(404, "only the replay page is served here")
+                return
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html; charset=utf-8")
+            self.send_header("Content-Length", str(len(page)))
+            self.end_headers()
+            if body:
+                self.wfile.write(page)
+
+        def do_GET(self) -> None:  # noqa: N802 - http.server's name
+            """The page, or 404."""
+            self._send(body=True)
+
+        def do_HEAD(self) -> None:  # noqa: N802 - http.server's name
+            """The page's headers, or 404."""
+            self._send(body=False)
+
+        def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - http.server's signature
+            """Quiet: no line per request."""
+
+    try:
+        return http.server.ThreadingHTTPServer(("127.0.0.1", port), PageHandler)
+    except OSError as err:
+        reason = "already in use" if err.errno == errno.EADDRINUSE else (err.strerror or str(err))
+        raise UsageError(f"argument --port: cannot listen on 127.0.0.1:{port}: {reason}") from None
+
+
 def replay_command(args: argparse.Namespace) -> int:
-    """``wbc-twmm replay``: write LOG.html (or ``--out``) and optionally serve it."""
-    log = load_log(args.log)
+    """``wbc-twmm replay``: write LOG.html (or ``--out``) and optionally serve it (that page only)."""
+    from .logs import load_log, log_terrain
+    from .viewer import save_log_replay
+
     source = args.log.with_suffix(".npz")
     out = args.out or source.with_suffix(".html")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    path = save_log_replay(log, out, log_terrain(log.metadata, source), args.fps, source)
-    print(f"wrote {path} (open it in a browser; it plays offline)")
-    if args.serve:
-        handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(path.parent.resolve()))
-        with http.server.ThreadingHTTPServer(("127.0.0.1", args.port), handler) as server:
-            print(f"serving http://127.0.0.1:{server.server_address[1]}/{path.name} (Ctrl-C stops)", flush=True)
+    _check_html_path(out)
+    server = _page_server(args.port) if args.serve else None
+    try:
+        with _log_errors():
+            log = load_log(args.log)
+            path = save_log_replay(log, out, log_terrain(log.metadata, source), args.fps, source)
+        print(f"wrote {path} (open it in a browser; it plays offline)")
+        if server is not None:
+            server.page = (path.read_bytes(), path.name)
+            print(f"serving http://127.0.0.1:{server.server_address[1]}/ (Ctrl-C stops)", flush=True)
             try:
                 server.serve_forever()
-            except KeyboardInterrupt:
-                pass
+            except Interrupted:
+                print("stopped serving", flush=True)
+    finally:
+        if server is not None:
+            server.server_close()
     return 0
 
 
 def plot_command(args: argparse.Namespace) -> int:
-    """``wbc-twmm plot``: Figs 13-18 of the logs."""
-    logs: dict[str, RunLog] = {}
-    for path in args.logs:
-        log = load_log(path)
-        label = str(log.metadata.get("label") or path.stem)
-        logs[label if label not in logs else f"{label} ({path.stem})"] = log
+    """``wbc-twmm plot``: Figs 13-18 of the logs, as one set."""
+    from .logs import load_log
+    from .plots import ROUGH_FLOOR_FIGURES, rough_floor_figures
+
     first = args.logs[0].with_suffix("")
-    out = args.out or first.parent / f"{first.name}_plots"
-    written = rough_floor_figures(logs, out)
-    print(f"wrote {len(written)} figures to {out}/: " + ", ".join(p.name for p in written))
+    figures = {f"{stem}.png" for stem in ROUGH_FLOOR_FIGURES}
+    outputs = _output_set(args.out or first.parent / f"{first.name}_plots", "plot", figures, manifest=False)
+    with outputs, _log_errors():
+        logs = {}
+        for path in args.logs:
+            log = load_log(path)
+            label = str(log.metadata.get("label") or path.stem)
+            logs[label if label not in logs else f"{label} ({path.stem})"] = log
+        rough_floor_figures(logs, outputs.path)
+        written = outputs.commit()
+    print(f"wrote {len(written)} figures to {outputs.out}/: " + ", ".join(p.name for p in written))
     return 0
 
 
 # -- analysis -------------------------------------------------------------------------------------------------------
-def _format_complex(values: np.ndarray) -> str:
+def _format_complex(values: Any) -> str:
     """Complex numbers at 2 decimals; an imaginary part below 0.1 % of |z| (root-finding noise) is dropped."""
     return ", ".join(f"{z.real:.2f}{z.imag:+.2f}j" if abs(z.imag) > 1e-3 * abs(z) else f"{z.real:.2f}" for z in values)
 
 
-def _print_certificate(label: str, cert: Certificate, modes: int = 6) -> None:
+def _print_certificate(label: str, cert: Any, modes: int = 6) -> None:
     verdict = "STABLE" if cert.stable else "UNSTABLE"
     print(
         f"{label}: {verdict}, spectral radius {cert.spectral_radius:.6f}, {cert.marginal} marginal mode(s), "
@@ -500,6 +801,15 @@ def _print_certificate(label: str, cert: Certificate, modes: int = 6) -> None:
 
 def analyze_command(args: argparse.Namespace) -> int:
     """``wbc-twmm analyze``: the gains and the eigenvalues that justify them."""
+    import numpy as np
+
+    from .certificate import closed_loop_eigenvalues
+    from .controller import WholeBodyController
+    from .gains import designed, table_vi, table_vii
+    from .model import load_robot
+    from .rrc import characteristic_polynomial, effective_arm_inertia, motor_resonance, resonance_ratio
+    from .wheel import closed_loop_eigenvalues as wheel_loop_eigenvalues
+
     robot = load_robot()
     gains = designed(robot)
     print("designed gains (wbc_twmm.gains.designed, nominal robot):")
@@ -529,13 +839,11 @@ def analyze_command(args: argparse.Namespace) -> int:
     if args.certificate:
         print("\nclosed-loop certificate (plant + controller linearised about standing upright, wbc_twmm.certificate):")
         for label, rrc in (("with RRC", True), ("without RRC", False)):
-            cert = closed_loop_eigenvalues(lambda r, rrc=rrc: _controller(gains, rrc), load_robot())
+            cert = closed_loop_eigenvalues(
+                lambda r, rrc=rrc: WholeBodyController(load_robot(), gains, rrc=rrc), load_robot()
+            )
             _print_certificate(f"  {label}", cert)
     return 0
-
-
-def _controller(gains: Gains, rrc: bool) -> WholeBodyController:
-    return WholeBodyController(load_robot(), gains, rrc=rrc)
 
 
 def bench_command(args: argparse.Namespace) -> int:
@@ -558,40 +866,48 @@ def bench_command(args: argparse.Namespace) -> int:
 
 
 # -- entry points ---------------------------------------------------------------------------------------------------
-def _dispatch(args: argparse.Namespace, prog: str) -> int:
-    try:
-        return args.handler(args)
-    except LogFormatError as err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+def _run(build: Callable[[], argparse.ArgumentParser], argv: Sequence[str] | None) -> int:
+    """Parse and run a command under SIGINT/SIGTERM handling; every failure is one line on stderr."""
+    prog = "wbc-twmm"
+    with _signals_interrupt():
+        try:
+            parser = build()
+            prog = parser.prog
+            args = parser.parse_args(argv)
+            return args.handler(args)
+        except Interrupted as stop:
+            print(f"{prog}: interrupted by {signal.Signals(stop.signum).name}; earlier results kept", file=sys.stderr)
+            return EXIT_INTERRUPTED[stop.signum]
+        except KeyboardInterrupt:  # raised by a handler other than ours
+            print(f"{prog}: interrupted; earlier results kept", file=sys.stderr)
+            return EXIT_INTERRUPTED[signal.SIGINT]
+        except UsageError as err:
+            print(f"{prog}: error: {err} (see {prog} --help)", file=sys.stderr)
+            return 2
+        except (CommandError, OSError) as err:  # an unusable log, a failed write
+            print(f"{prog}: error: {err}".replace("\n", " "), file=sys.stderr)
+            return 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``wbc-twmm`` command; returns the exit status."""
-    parser = build_parser()
-    return _dispatch(parser.parse_args(argv), parser.prog)
+    return _run(build_parser, argv)
 
 
-def _standalone(prog: str, description: str, add_arguments: Callable, handler: Callable, argv) -> int:
-    parser = _Parser(prog=prog, description=description)
-    add_arguments(parser)
-    parser.set_defaults(handler=handler)
-    return _dispatch(parser.parse_args(argv), prog)
+def _standalone(prog: str, description: str, add_arguments: Callable, argv: Sequence[str] | None) -> int:
+    return _run(lambda: _Parser(prog=prog, description=description, configure=add_arguments), argv)
 
 
 def rough_floor_main(argv: Sequence[str] | None = None) -> int:
     """``examples/rough_floor.py``: ``wbc-twmm run rough-floor`` with the same options."""
     description = "The rough-floor study (paper Section VII, Figs 13-18), as 'wbc-twmm run rough-floor'."
-    return _standalone("rough_floor.py", description, _add_rough_floor_arguments, run_rough_floor, argv)
+    return _standalone("rough_floor.py", description, _add_rough_floor_arguments, argv)
 
 
 def paper_sim_main(argv: Sequence[str] | None = None) -> int:
     """``examples/parameter_variation.py``: ``wbc-twmm run paper-sim`` with the same options."""
     description = "The parameter-variation simulation (paper Section VI, Figs 11-12), as 'wbc-twmm run paper-sim'."
-    return _standalone("parameter_variation.py", description, _add_paper_sim_arguments, run_paper_sim, argv)
+    return _standalone("parameter_variation.py", description, _add_paper_sim_arguments, argv)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,9 @@ keys in ``docs/log_format.md``). A run stops early, with its status, when the bo
 from __future__ import annotations
 
 import math
+import numbers
+import os
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -19,6 +22,9 @@ from .plant import Command, Plant
 
 FALL_LIMIT = 0.5
 """|θ0| [rad] beyond which a run counts as a fall."""
+
+MEMORY_SHARE = 0.25
+"""Largest share of the machine's memory (or of the process's cgroup limit) one run's log may take."""
 
 _LOG_KEYS = (
     "t",
@@ -96,6 +102,53 @@ class _Recorder:
         return {k: arrays[k] for k in _LOG_KEYS}
 
 
+def _require_number(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"simulate: {name} must be a number, got {type(value).__name__} {value!r}")
+
+
+def memory_limit() -> int:
+    """Bytes this process may use: the machine's physical memory, or its cgroup's limit if that is lower."""
+    limit = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    try:
+        cgroup = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+    except OSError:
+        return limit
+    return min(limit, int(cgroup)) if cgroup.isdigit() else limit
+
+
+def bytes_per_row(truth_row_size: int) -> int:
+    """Peak memory one log row takes [bytes]: its raw row and estimates, the truth arrays and their copies (4x)."""
+    return 4 * 8 * (truth_row_size + 13)
+
+
+def log_rows(duration: float, period: float, truth_row_size: int) -> int:
+    """Number of log rows (control ticks) of a run of ``duration`` [s] at ``period`` [s], checked.
+
+    Raises:
+        TypeError: a duration that is not a number.
+        ValueError: a duration that is not positive and finite, that gives no row (shorter than half a period), or
+            whose log would take more than :data:`MEMORY_SHARE` of :func:`memory_limit` (the message gives the
+            longest duration that fits).
+    """
+    _require_number("duration", duration)
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    ticks = int(round(duration / period))
+    if ticks < 1:
+        raise ValueError(
+            f"duration {duration!r} s is shorter than half a control period ({period} s): the run would log no row"
+        )
+    per_row = bytes_per_row(truth_row_size)
+    limit = int(MEMORY_SHARE * memory_limit()) // per_row
+    if ticks > limit:
+        raise ValueError(
+            f"duration {duration!r} s needs {ticks:.3g} log rows ({ticks * per_row / 1e9:.3g} GB); the limit is "
+            f"{limit} rows ({limit * period:.0f} s), {MEMORY_SHARE:.0%} of this machine's memory"
+        )
+    return ticks
+
+
 def simulate(
     plant: Plant,
     controller: WholeBodyController,
@@ -121,15 +174,30 @@ def simulate(
         The log; ``log.status`` is ``completed``, ``fell``, ``nonfinite`` or ``sensor_fault``.
 
     Raises:
-        ValueError: a non-positive duration, or a control period that is not a whole number of physics steps.
+        TypeError: an argument of the wrong type (the message names it; ``True`` is not a number).
+        ValueError: a duration that gives no log row or a log too large for memory (:func:`log_rows`), a fall
+            limit that is not a positive finite angle, or a control period that is not a whole number of physics
+            steps.
     """
-    if not (math.isfinite(duration) and duration > 0.0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    if not isinstance(plant, Plant):
+        raise TypeError(f"simulate: plant must be a Plant, got {type(plant).__name__}")
+    if not isinstance(controller, WholeBodyController):
+        raise TypeError(f"simulate: controller must be a WholeBodyController, got {type(controller).__name__}")
+    _require_number("duration", duration)
+    _require_number("fall_limit", fall_limit)
+    if not (math.isfinite(fall_limit) and fall_limit > 0.0):
+        raise ValueError(f"simulate: fall_limit must be a positive finite angle [rad], got {fall_limit!r}")
+    if not isinstance(progress, (bool, str)):
+        raise TypeError(f"simulate: progress must be a bool or a label, got {type(progress).__name__}")
+    if metadata is not None and not isinstance(metadata, dict):
+        raise TypeError(f"simulate: metadata must be a dict or None, got {type(metadata).__name__}")
+    if on_tick is not None and not callable(on_tick):
+        raise TypeError(f"simulate: on_tick must be callable or None, got {type(on_tick).__name__}")
     period = controller.gains.period
     substeps = round(period / plant.dt)
     if substeps < 1 or abs(substeps * plant.dt - period) > 1e-9 * period:
         raise ValueError(f"control period {period} s is not a whole number of physics steps of {plant.dt} s")
-    ticks = int(round(duration / period))
+    ticks = log_rows(duration, period, plant.truth_row_size)
     recorder = _Recorder(ticks, plant)
     status, detail = "completed", ""
     bar = tqdm(total=ticks, desc=progress if isinstance(progress, str) else "simulating", disable=not progress)

@@ -33,6 +33,7 @@ import sys
 import tempfile
 import time
 import weakref
+from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -52,7 +53,17 @@ from .logs import LogFormatError, RunLog, atomic_write_text, finite_prefix, log_
 from .model import TwmmRobot, load_robot, urdf_text
 from .terrain import Terrain
 
-__all__ = ["DEFAULT_FPS", "LOOPBACK", "LiveViewer", "frame_indices", "replay_html", "save_log_replay", "save_replay"]
+__all__ = [
+    "DEFAULT_FPS",
+    "LOOPBACK",
+    "LiveViewer",
+    "ViewerError",
+    "frame_indices",
+    "live_view_callback",
+    "replay_html",
+    "save_log_replay",
+    "save_replay",
+]
 
 DEFAULT_FPS = 30.0
 """Frames per second of a replay (and of :meth:`LiveViewer.maybe_display`)."""
@@ -86,6 +97,10 @@ _SERVER_START_TIMEOUT = 20.0  # [s]
 _SERVER_STOP_TIMEOUT = 3.0  # [s]
 _REPLY_TIMEOUT_MS = 5000  # a live server that does not answer within this is treated as dead
 _PARENT_POLL_MS = 500  # how often the server checks that its parent is still alive
+
+
+class ViewerError(RuntimeError):
+    """The live viewer's server stopped, does not answer, or could not start."""
 
 
 # -- scene -------------------------------------------------------------------------------------------------------
@@ -445,7 +460,7 @@ def _read_server_urls(proc: subprocess.Popen, stderr: Any) -> tuple[str, str]:
         if not chunk:
             stderr.seek(0)
             detail = stderr.read().decode("utf-8", "replace")[-2000:]
-            raise RuntimeError(f"the meshcat server did not start (exit code {proc.poll()}): {detail}")
+            raise ViewerError(f"the meshcat server did not start (exit code {proc.poll()}): {detail}")
         text += chunk.decode("utf-8")
     urls = dict(line.split("=", 1) for line in text.splitlines() if "=" in line)
     return urls["zmq_url"], urls["web_url"]
@@ -594,6 +609,10 @@ class LiveViewer:
 
         A marker that is not given is hidden. Costs about 1 ms per call (one local ZeroMQ round trip per moving
         object, 12 with both markers); call it at ~30 Hz, or use :meth:`maybe_display`.
+
+        Raises:
+            RuntimeError: the viewer is closed.
+            ViewerError: its server has stopped or does not answer within 5 s (the viewer stays open: close it).
         """
         if self._proc is None:
             raise RuntimeError("the live viewer is closed")
@@ -608,6 +627,8 @@ class LiveViewer:
                     label = "cog" if name == "actual" else "cog_cmd"
                     raise ValueError(f"{label} must be a finite (x, z) pair [m], got {value!r}")
             points[name] = value
+        if _has_exited(self._proc):
+            raise ViewerError(f"the meshcat server (pid {self.server_pid}) has stopped")
         try:
             for name, value in points.items():
                 if (value is not None) != self._markers_visible[name]:
@@ -616,7 +637,9 @@ class LiveViewer:
             for path, T in self._scene.poses(q, points["actual"], points["command"]).items():
                 self._root[path].set_transform(T)
         except zmq.Again as err:
-            raise RuntimeError(f"the meshcat server (pid {self.server_pid}) does not answer") from err
+            raise ViewerError(f"the meshcat server (pid {self.server_pid}) does not answer") from err
+        except zmq.ZMQError as err:
+            raise ViewerError(f"the meshcat server (pid {self.server_pid}) is unreachable: {err}") from err
 
     def maybe_display(self, t: float, q: Any, cog: Any = None, cog_cmd: Any = None) -> bool:
         """:meth:`display` for the first sample at or after each frame time t0 + k/fps of simulated time [s].
@@ -658,3 +681,43 @@ class LiveViewer:
     def __del__(self) -> None:
         if getattr(self, "_proc", None) is not None:
             self.close()
+
+
+def live_view_callback(viewer: LiveViewer, *, real_time: bool = True, warn: Callable[[str], None] | None = None):
+    """``on_tick(plant, controller)`` for :func:`~wbc_twmm.simulation.simulate` that shows the run in ``viewer``.
+
+    It sends ~:data:`DEFAULT_FPS` frames per simulated second (:meth:`LiveViewer.maybe_display`) with the measured
+    and commanded COG, and with ``real_time`` sleeps so that simulated time runs no faster than real time. The
+    viewer is a helper, never a point of failure: if its server stops or stops answering, ``warn`` is called once
+    with a one-line message, the viewer is closed, and the callback does nothing from then on (the run goes on at
+    full speed).
+
+    Args:
+        viewer: an open live viewer.
+        real_time: pace the run to real time while the viewer works.
+        warn: where the warning goes (default: a line on stderr).
+    """
+    start = time.monotonic()
+    alive = [True]
+
+    def on_tick(plant: Any, controller: Any) -> None:
+        if not alive[0]:
+            return
+        state = controller.last
+        try:
+            shown = viewer.maybe_display(plant.t, plant.q, cog=state.cog_measured, cog_cmd=state.cog_command)
+        except ViewerError as err:
+            alive[0] = False
+            viewer.close()
+            message = f"warning: live viewer lost at t = {plant.t:.3f} s ({err}); the run goes on without it"
+            if warn is None:
+                print(message, file=sys.stderr, flush=True)
+            else:
+                warn(message)
+            return
+        if shown and real_time:
+            ahead = plant.t - (time.monotonic() - start)
+            if ahead > 0.0:
+                time.sleep(ahead)
+
+    return on_tick
