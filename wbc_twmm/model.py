@@ -316,8 +316,16 @@ def load_robot(params: RobotParams | None = None, urdf_path: str | Path | None =
         urdf_path: a URDF file to load instead of the generated one.
 
     Raises:
+        TypeError: ``params`` that is not a RobotParams (e.g. a preset's name), ``urdf_path`` that is not a path.
         RobotModelError: the URDF is unreadable, malformed, or lacks a required joint or has one of the wrong type.
     """
+    if params is not None and not isinstance(params, RobotParams):
+        hint = " (a preset by name: wbc_twmm.params.PRESETS[name]())" if isinstance(params, str) else ""
+        raise TypeError(
+            f"load_robot: params must be a RobotParams or None, got {type(params).__name__} {params!r}{hint}"
+        )
+    if urdf_path is not None and not isinstance(urdf_path, (str, Path)):
+        raise TypeError(f"load_robot: urdf_path must be a path or None, got {type(urdf_path).__name__} {urdf_path!r}")
     params = params or RobotParams()
     if urdf_path is None:
         text = urdf_text(params)

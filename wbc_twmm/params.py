@@ -1,7 +1,9 @@
 """Physical parameters of the two-wheel mobile manipulator (paper Tables I, VI, VII).
 
-All values are SI (kg, m, s, rad, N·m, A). The default :class:`RobotParams` is the robot of the paper's
-Table VII; :func:`heavier` and :func:`longer` are the Section VI variants (lines 2 and 3 of Figs 11-12).
+All values are SI (kg, m, s, rad, N·m, A). A value of the wrong type (``None``, a string, ``True``: a bool is not a
+number) raises TypeError, one out of range ValueError, both naming the field. The default :class:`RobotParams` is
+the robot of the paper's Table VII; :func:`heavier` and :func:`longer` are the Section VI variants (lines 2 and 3
+of Figs 11-12).
 
 The paper gives masses and lengths only. What it leaves open (motor inertias, joint stiffness, friction, torque
 constants, contact) is chosen here and justified in each field's comment; ``docs/model.md`` collects it.
@@ -10,20 +12,43 @@ constants, contact) is chosen here and justified in each field's comment; ``docs
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 
 ARM_JOINTS = ("arm1", "arm2", "arm3")
 """Names of the three actuated, flexible arm joints."""
 
 
+def _require_number(owner: str, name: str, value: object) -> None:
+    """A real number (``bool`` is not one), else TypeError naming the field."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{owner}.{name} must be a number, got {type(value).__name__} {value!r}")
+
+
 def _require_positive(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+    _require_number(owner, name, value)
+    if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{owner}.{name} must be a positive finite number, got {value!r}")
 
 
 def _require_non_negative(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+    _require_number(owner, name, value)
+    if not (math.isfinite(value) and value >= 0.0):
         raise ValueError(f"{owner}.{name} must be a non-negative finite number, got {value!r}")
+
+
+def _require_entries(owner: str, name: str, value: object, count: int) -> tuple:
+    """``value`` as a tuple of ``count`` entries: TypeError if it is not a sequence, ValueError if too short/long."""
+    if isinstance(value, (str, bytes, dict)) or not (hasattr(value, "__len__") and hasattr(value, "__iter__")):
+        raise TypeError(f"{owner}.{name} must be a sequence of {count} entries, got {type(value).__name__} {value!r}")
+    if len(value) != count:
+        raise ValueError(f"{owner}.{name} must have {count} entries, got {len(value)}")
+    return tuple(value)
+
+
+def _require_type(owner: str, name: str, value: object, kind: type) -> None:
+    if not isinstance(value, kind):
+        raise TypeError(f"{owner}.{name} must be {kind.__name__}, got {type(value).__name__} {value!r}")
 
 
 @dataclass(frozen=True)
@@ -173,15 +198,20 @@ class RobotParams:
             _require_positive("RobotParams", "wheel_inertia", self.wheel_inertia)
         _require_positive("RobotParams", "gravity", self.gravity)
         for name, count in (("masses", 4), ("lengths", 4), ("nominal_arm_pose", 3), ("arm", 3)):
-            if len(getattr(self, name)) != count:
-                raise ValueError(f"RobotParams.{name} must have {count} entries, got {len(getattr(self, name))}")
+            object.__setattr__(self, name, _require_entries("RobotParams", name, getattr(self, name), count))
         for i, m in enumerate(self.masses):
             _require_positive("RobotParams", f"masses[{i}]", m)
         for i, length in enumerate(self.lengths):
             _require_positive("RobotParams", f"lengths[{i}]", length)
         for i, angle in enumerate(self.nominal_arm_pose):
+            _require_number("RobotParams", f"nominal_arm_pose[{i}]", angle)
             if not math.isfinite(angle):
                 raise ValueError(f"RobotParams.nominal_arm_pose[{i}] must be finite, got {angle!r}")
+        for i, actuator in enumerate(self.arm):
+            _require_type("RobotParams", f"arm[{i}]", actuator, ArmActuatorParams)
+        _require_type("RobotParams", "wheel_motor", self.wheel_motor, WheelMotorParams)
+        _require_type("RobotParams", "passive_joint", self.passive_joint, PassiveJointParams)
+        _require_type("RobotParams", "contact", self.contact, ContactParams)
 
     @property
     def wheel_rotational_inertia(self) -> float:
