@@ -46,9 +46,7 @@ import errno
 import importlib
 import math
 import signal
-import subprocess
 import sys
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import FrameType
@@ -682,6 +680,8 @@ def _check_html_path(path: Path) -> None:
         raise UsageError(f"argument --out: must name an .html file, got {str(path)!r}")
     if path.is_dir():
         raise UsageError(f"argument --out: {path} is a folder")
+    import tempfile
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=path.parent):
@@ -848,6 +848,8 @@ def analyze_command(args: argparse.Namespace) -> int:
 
 def bench_command(args: argparse.Namespace) -> int:
     """``wbc-twmm bench``: run the benchmark scripts of ``bench/`` one after the other."""
+    import subprocess
+
     names = args.only or list(BENCHMARKS)
     failed = []
     for name in names:
@@ -887,6 +889,10 @@ def _run(build: Callable[[], argparse.ArgumentParser], argv: Sequence[str] | Non
         except (CommandError, OSError) as err:  # an unusable log, a failed write
             print(f"{prog}: error: {err}".replace("\n", " "), file=sys.stderr)
             return 1
+        finally:
+            outputs = sys.modules.get(f"{__package__}.outputs")
+            if outputs is not None:  # a signal that came between a set's last use and its discard
+                outputs.discard_open_sets()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -47,6 +47,9 @@ _RENAME_EXCHANGE = 2  # linux/fs.h
 _AT_FDCWD = -100
 
 
+_OPEN: set[OutputSet] = set()  # staged, neither committed nor discarded yet
+
+
 class OutputPathError(ValueError):
     """An output folder that cannot be written or must not be replaced (the message says why, in one line)."""
 
@@ -189,6 +192,7 @@ class OutputSet:
         except OSError as err:
             raise OutputPathError(f"cannot write in {parent}: {err.strerror or err}") from None
         self.committed = False
+        _OPEN.add(self)
 
     def _siblings(self, stage: str) -> list[tuple[Path, int]]:
         pattern = re.compile(rf"^\.{re.escape(self.out.name)}\.{stage}-(\d+)$")
@@ -252,6 +256,7 @@ class OutputSet:
                 shutil.rmtree(aside)
             _fsync_folder(self.out.parent)
             self.committed = True
+            _OPEN.discard(self)
         return [self.out / name for name in names]
 
     def discard(self) -> None:
@@ -259,9 +264,16 @@ class OutputSet:
         if not self.committed:
             with signals_held():
                 shutil.rmtree(self.path, ignore_errors=True)
+                _OPEN.discard(self)
 
     def __enter__(self) -> OutputSet:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.discard()
+
+
+def discard_open_sets() -> None:
+    """Discard every set staged in this process and not committed (a last resort after an interruption)."""
+    for output_set in list(_OPEN):
+        output_set.discard()
