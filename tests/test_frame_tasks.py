@@ -278,3 +278,22 @@ def test_bad_inputs_raise_one_line_errors_naming_the_field(robots):
         RelativeFrameTask(model, "ee_link", "nowhere")
     with pytest.raises(ValueError, match="root"):
         RelativeFrameTask(model, "ee_link", "ee_link")
+
+
+def test_classical_and_spatial_drifts_differ_by_omega_cross_v(robots):
+    """The two kinds of frame acceleration at q̈ = 0: a_classical = a_spatial + ω × v (linear rows, any axes)."""
+    model = robots["solo12"].model
+    q, v, _ = random_state(model, 11)
+    config = Configuration(model, q, v)
+    fid = config.frame_id("FL_FOOT")
+    for reference in (pin.LOCAL, pin.LOCAL_WORLD_ALIGNED):
+        twist = config.frame_velocity(fid, reference)
+        spatial = config.frame_drift(fid, reference, classical=False)
+        classical = config.frame_drift(fid, reference, classical=True)
+        np.testing.assert_allclose(classical[:3], spatial[:3] + np.cross(twist[3:], twist[:3]), atol=1e-10)
+        np.testing.assert_allclose(classical[3:], spatial[3:], atol=1e-12)
+    np.testing.assert_array_equal(config.frame_drift(fid, pin.LOCAL_WORLD_ALIGNED), classical)
+    with pytest.raises(ValueError, match="reference"):
+        config.frame_drift(fid, pin.WORLD)
+    with pytest.raises(ValueError, match="frame: the model has no frame named 'paw'"):
+        config.frame_id("paw")

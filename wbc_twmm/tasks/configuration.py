@@ -58,7 +58,7 @@ class Configuration:
         self._drift_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._frames: dict[int, pin.SE3] = {}  # this tick's frame placements (world)
         self._frame_jacobians: dict[tuple[int, int], np.ndarray] = {}  # this tick's (frame, reference) Jacobians
-        self._frame_drifts: dict[tuple[int, int], np.ndarray] = {}
+        self._frame_drifts: dict[tuple[int, int, bool], np.ndarray] = {}
         self._frame_ids: dict[str, int] = {}
         self._kinematics_drift_ready = False
         self.generation = 0
@@ -215,28 +215,31 @@ class Configuration:
         d = self._drift_data()
         return pin.getClassicalAcceleration(self.model, d, joint_id, pin.LOCAL_WORLD_ALIGNED).linear
 
-    def frame_drift(self, frame_id: int, reference: pin.ReferenceFrame = pin.LOCAL) -> np.ndarray:
-        """J̇·v of a frame: d/dt(J·v) at q̈ = 0, shape (6,), linear rows first [m/s², rad/s²].
+    def frame_drift(
+        self, frame_id: int, reference: pin.ReferenceFrame = pin.LOCAL, classical: bool | None = None
+    ) -> np.ndarray:
+        """A frame's acceleration at q̈ = 0, shape (6,), linear rows first [m/s², rad/s²]; once per tick and kind.
 
-        For ``pin.LOCAL`` the frame's spatial acceleration in its own axes (``pin.getFrameAcceleration``), which is
-        d/dt of the body twist J_local·v; for ``pin.LOCAL_WORLD_ALIGNED`` the classical acceleration
-        (``pin.getFrameClassicalAcceleration``): the second derivative of the frame origin's world position and
-        the angular acceleration in world axes, d/dt of J_world_aligned·v. Computed once per tick and frame.
+        By default it is J̇·v of the Jacobian in ``reference``, i.e. d/dt(J·v) at q̈ = 0: for ``pin.LOCAL`` the
+        frame's spatial acceleration in its own axes (``pin.getFrameAcceleration``, d/dt of the body twist), for
+        ``pin.LOCAL_WORLD_ALIGNED`` its classical acceleration (``pin.getFrameClassicalAcceleration``: the second
+        derivative of the origin's world position, and the angular acceleration in world axes). ``classical``
+        forces one kind (they differ by ω × v in the linear rows; e.g. a contact point's material acceleration is
+        the classical one in any axes).
 
         Raises:
-            ValueError: another reference frame (``pin.WORLD`` rows are not supported).
+            ValueError: a reference other than ``pin.LOCAL`` or ``pin.LOCAL_WORLD_ALIGNED``.
         """
-        key = (frame_id, int(reference))
+        if reference != pin.LOCAL and reference != pin.LOCAL_WORLD_ALIGNED:
+            raise ValueError(f"reference must be pin.LOCAL or pin.LOCAL_WORLD_ALIGNED, got {reference!r}")
+        if classical is None:
+            classical = reference == pin.LOCAL_WORLD_ALIGNED
+        key = (frame_id, int(reference), bool(classical))
         cached = self._frame_drifts.get(key)
         if cached is None:
             d = self._kinematics_drift()
-            if reference == pin.LOCAL:
-                acc = pin.getFrameAcceleration(self.model, d, frame_id, pin.LOCAL)
-            elif reference == pin.LOCAL_WORLD_ALIGNED:
-                acc = pin.getFrameClassicalAcceleration(self.model, d, frame_id, pin.LOCAL_WORLD_ALIGNED)
-            else:
-                raise ValueError(f"reference must be pin.LOCAL or pin.LOCAL_WORLD_ALIGNED, got {reference!r}")
-            cached = self._frame_drifts[key] = acc.vector
+            get = pin.getFrameClassicalAcceleration if classical else pin.getFrameAcceleration
+            cached = self._frame_drifts[key] = get(self.model, d, frame_id, reference).vector
         return cached
 
     def _kinematics_drift(self) -> pin.Data:
