@@ -297,3 +297,23 @@ def test_classical_and_spatial_drifts_differ_by_omega_cross_v(robots):
         config.frame_drift(fid, pin.WORLD)
     with pytest.raises(ValueError, match="frame: the model has no frame named 'paw'"):
         config.frame_id("paw")
+
+
+def test_three_row_pseudo_inverse_in_closed_form_matches_the_eigendecomposition():
+    """A 3-row task (COM, frame position) is inverted by cofactors when undamped; the same J⁺ as via eigh."""
+    from wbc_twmm.tasks.linalg import weighted_pinv
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        jac = rng.standard_normal((3, 7)) * rng.uniform(1e-3, 2.0, size=(3, 1))
+        w_inv = rng.uniform(0.5, 2.0, 7)
+        pinv, damped = weighted_pinv(jac, w_inv, 1e-3, 2e-3)
+        gram = (jac * w_inv) @ jac.T
+        lam = np.linalg.eigvalsh(gram)
+        if lam[0] >= 4e-6 * (1 + 1e-9):
+            assert not damped
+            np.testing.assert_allclose(pinv, (jac * w_inv).T @ np.linalg.inv(gram), rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(jac @ pinv, np.eye(3), atol=1e-9)
+    near = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1e-4, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])  # σ = 1e-4 < ε
+    pinv, damped = weighted_pinv(near, None, 1e-3, 2e-3)
+    assert damped and abs(pinv[1, 1]) < 1.0 / 1e-3

@@ -49,6 +49,10 @@ def weighted_pinv(
         if 0.5 * (a + c) - half_gap >= eps2:
             det = a * c - b * b
             return jw.T @ np.array([[c / det, -b / det], [-b / det, a / det]]), False
+    elif m == 3:
+        inverse = _inverse_3x3_if_above(gram, eps2)
+        if inverse is not None:
+            return jw.T @ inverse, False
     lam, vec = np.linalg.eigh(gram)
     top = max(float(lam[-1]), 1.0)
     keep = lam > RANK_TOLERANCE * top
@@ -57,6 +61,27 @@ def weighted_pinv(
     denom = lam_safe + np.where(small, damping * damping * (1.0 - lam_safe / eps2), 0.0)
     factor = np.where(keep, 1.0 / denom, 0.0)
     return jw.T @ ((vec * factor) @ vec.T), bool(small.any())
+
+
+def _inverse_3x3_if_above(gram: np.ndarray, eps2: float) -> np.ndarray | None:
+    """G⁻¹ of a symmetric 3x3 G in closed form (cofactors) when its smallest eigenvalue exceeds ε², else ``None``.
+
+    λ_min(G) > ε² exactly when G − ε²·I is positive definite, which Sylvester's criterion tests on its leading
+    principal minors: the same test as the eigenvalue path, without an eigendecomposition (a 3-row COM or
+    position task takes this path).
+    """
+    (a, b, c), (_, d, e), (_, _, f) = gram.tolist()
+    a2, d2, f2 = a - eps2, d - eps2, f - eps2
+    if not (
+        a2 > 0.0
+        and a2 * d2 - b * b > 0.0
+        and a2 * (d2 * f2 - e * e) - b * (b * f2 - c * e) + c * (b * e - c * d2) > 0.0
+    ):
+        return None
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * A + b * B + c * C
+    E, F, K = b * c - a * e, a * f - c * c, a * d - b * b
+    return np.array([[A, B, C], [B, F, E], [C, E, K]]) / det
 
 
 def _scaled(jw_t: np.ndarray, g: float, damping: float, eps2: float, exact: bool) -> tuple[np.ndarray, bool]:
