@@ -317,3 +317,25 @@ def test_three_row_pseudo_inverse_in_closed_form_matches_the_eigendecomposition(
     near = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1e-4, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])  # σ = 1e-4 < ε
     pinv, damped = weighted_pinv(near, None, 1e-3, 2e-3)
     assert damped and abs(pinv[1, 1]) < 1.0 / 1e-3
+
+
+def test_axis_weights_trade_rows_inside_a_weighted_group(robots):
+    """Two conflicting frame tasks in one group: the weighted least-squares optimum, per axis (√w·rows)."""
+    from wbc_twmm.stack import Group
+
+    model = robots["ur5"].model
+    q0 = np.array([0.3, -1.2, 1.4, -1.0, -1.5, 0.2])
+    config = Configuration(model, q0, np.zeros(6))
+    start = placement(model, q0, "ee_link")
+    w = np.array([1.0, 4.0, 0.25, 9.0, 1.0, 2.0])
+    a = FrameTask(model, "ee_link", kp=10.0, axis_weights=w)
+    a.set_target(start * pin.exp6(pin.Motion(np.array([0.05, -0.02, 0.01, 0.1, 0.0, -0.1]))))
+    b = FramePositionTask(model, "wrist_2_link", kp=10.0, weight=3.0)
+    b.set_target(placement(model, q0, "wrist_2_link").translation + [0.0, 0.05, 0.0])
+    stack = TaskStack(model, [Group([a, b])], method="nullspace")
+    qdd = stack.solve(config).qdd
+    rows = np.vstack([np.sqrt(w)[:, None] * a.jacobian, np.sqrt(3.0) * b.jacobian])
+    rhs = np.concatenate([np.sqrt(w) * (a.acceleration - a.drift), np.sqrt(3.0) * (b.acceleration - b.drift)])
+    np.testing.assert_allclose(qdd, np.linalg.lstsq(rows, rhs, rcond=None)[0], atol=1e-8)
+    with pytest.raises(ValueError, match="axis_weights must be positive"):
+        FrameTask(model, "ee_link", axis_weights=[1.0, 0.0, 1.0, 1.0, 1.0, 1.0])

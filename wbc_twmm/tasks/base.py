@@ -33,6 +33,8 @@ class Task(abc.ABC):
         dim: number of rows.
         unit: unit of x, e.g. ``"m"`` or ``"rad"``.
         weight: relative weight inside a weighted group or a weighted QP (dimensionless, > 0).
+        row_weights: per-row factors of ``weight`` (dimensionless, > 0, shape (dim,); ones unless a task takes
+            weights per axis): a stack scales row i by √(weight·row_weights[i]).
         movable_joints: the joints this task may move (``None``: every joint of the stack). A stack leaves the
             accelerations of the other joints as the higher-priority levels set them; this is how a passive
             joint is kept out of a task.
@@ -58,6 +60,7 @@ class Task(abc.ABC):
         self.kp = gain_vector(f"{self.name}.kp", kp, dim)
         self.kd = gain_vector(f"{self.name}.kd", kd, dim)
         self.weight = positive(f"{self.name}.weight", weight)
+        self.row_weights = np.ones(dim)
         self.movable_joints = as_subset(model, movable_joints, f"{self.name}.movable_joints")
         self.acceleration_unit = self.acceleration_unit or f"{self.unit}/s²"
         self._error = np.zeros(dim)

@@ -107,6 +107,7 @@ class _FrameTaskBase(Task):
         kp: Gain,
         kd: Gain,
         weight: float,
+        axis_weights: Gain,
         movable_joints: JointSubset | Sequence[str] | None,
     ) -> None:
         self.frame = frame
@@ -123,6 +124,9 @@ class _FrameTaskBase(Task):
             weight=weight,
             movable_joints=movable_joints,
         )
+        self.row_weights = _gains(f"{name}.axis_weights", axis_weights, rows, dim)
+        if not (self.row_weights > 0.0).all():
+            raise ValueError(f"{name}.axis_weights must be positive, got {self.row_weights}")
         self._bound: Configuration | None = None
         self._generation = 0
         self._drift: np.ndarray | None = None
@@ -176,7 +180,10 @@ class FrameTask(_FrameTaskBase):
         frame: the frame's name.
         axes: the rows to control, tokens among ``x y z rx ry rz`` (default all six).
         kp: [1/s²], scalar, per selected row, or a 6-vector. kd: [1/s] likewise.
-        weight, movable_joints, name: see :class:`~wbc_twmm.tasks.base.Task`.
+        weight: the task's weight in a weighted group or QP.
+        axis_weights: per-axis factors of ``weight`` (scalar, per selected row, or a 6-vector; > 0), e.g. to trade
+            position [m] against orientation [rad] inside a group.
+        movable_joints, name: see :class:`~wbc_twmm.tasks.base.Task`.
 
     Raises:
         ValueError: unknown frame, bad axes or gains.
@@ -193,12 +200,23 @@ class FrameTask(_FrameTaskBase):
         kp: Gain = 0.0,
         kd: Gain = 0.0,
         weight: float = 1.0,
+        axis_weights: Gain = 1.0,
         movable_joints: JointSubset | Sequence[str] | None = None,
         name: str | None = None,
     ) -> None:
         name = name or f"frame:{frame}"
         rows = _parse_axes(f"{name}.axes", axes, AXES)
-        super().__init__(model, frame, rows, name=name, kp=kp, kd=kd, weight=weight, movable_joints=movable_joints)
+        super().__init__(
+            model,
+            frame,
+            rows,
+            name=name,
+            kp=kp,
+            kd=kd,
+            weight=weight,
+            axis_weights=axis_weights,
+            movable_joints=movable_joints,
+        )
         self._target: tuple[pin.SE3, np.ndarray | None, np.ndarray | None] | None = None
         self.placement = pin.SE3.Identity()
         self.twist = np.zeros(6)
@@ -301,7 +319,8 @@ class FramePositionTask(_FrameTaskBase):
         model: any Pinocchio model.
         frame: the frame's name.
         axes: world axes, letters of ``"xyz"`` (default all three).
-        kp, kd: gains, scalar or per axis. weight, movable_joints, name: see :class:`~wbc_twmm.tasks.base.Task`.
+        kp, kd: gains, scalar or per axis. axis_weights: per-axis factors of ``weight`` (> 0).
+        weight, movable_joints, name: see :class:`~wbc_twmm.tasks.base.Task`.
     """
 
     unit = "m"
@@ -315,12 +334,23 @@ class FramePositionTask(_FrameTaskBase):
         kp: Gain = 0.0,
         kd: Gain = 0.0,
         weight: float = 1.0,
+        axis_weights: Gain = 1.0,
         movable_joints: JointSubset | Sequence[str] | None = None,
         name: str | None = None,
     ) -> None:
         name = name or f"position:{frame}"
         rows = _parse_axes(f"{name}.axes", axes, AXES[:3])
-        super().__init__(model, frame, rows, name=name, kp=kp, kd=kd, weight=weight, movable_joints=movable_joints)
+        super().__init__(
+            model,
+            frame,
+            rows,
+            name=name,
+            kp=kp,
+            kd=kd,
+            weight=weight,
+            axis_weights=axis_weights,
+            movable_joints=movable_joints,
+        )
         self._target: tuple[np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
         self.position = np.zeros(self.dim)
         self.velocity = np.zeros(self.dim)
@@ -374,7 +404,7 @@ class RelativeFrameTask(_FrameTaskBase):
         model: any Pinocchio model.
         frame: b, the frame whose pose is controlled.
         root: a, the frame it is measured in.
-        axes, kp, kd, weight, movable_joints, name: as for :class:`FrameTask`.
+        axes, kp, kd, weight, axis_weights, movable_joints, name: as for :class:`FrameTask`.
     """
 
     unit = "m|rad"
@@ -389,6 +419,7 @@ class RelativeFrameTask(_FrameTaskBase):
         kp: Gain = 0.0,
         kd: Gain = 0.0,
         weight: float = 1.0,
+        axis_weights: Gain = 1.0,
         movable_joints: JointSubset | Sequence[str] | None = None,
         name: str | None = None,
     ) -> None:
@@ -398,7 +429,17 @@ class RelativeFrameTask(_FrameTaskBase):
         self.root_id = self._frame_id(model, f"{name}.root", root)
         if self.root_id == self._frame_id(model, f"{name}.frame", frame):
             raise ValueError(f"{name}.root: a frame cannot be measured in itself ({frame!r})")
-        super().__init__(model, frame, rows, name=name, kp=kp, kd=kd, weight=weight, movable_joints=movable_joints)
+        super().__init__(
+            model,
+            frame,
+            rows,
+            name=name,
+            kp=kp,
+            kd=kd,
+            weight=weight,
+            axis_weights=axis_weights,
+            movable_joints=movable_joints,
+        )
         self._target: tuple[pin.SE3, np.ndarray | None, np.ndarray | None] | None = None
         self.placement = pin.SE3.Identity()
         self._nu_a = np.zeros(6)
