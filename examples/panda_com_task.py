@@ -22,7 +22,7 @@ HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, 0.0])
 def run(method: str, duration: float = 2.0, dt: float = 1e-3) -> None:
     model = load_panda()
     data = model.createData()
-    q, v = HOME.copy(), np.zeros(model.nv)
+    q = HOME.copy()
     target = pin.centerOfMass(model, data, q) + np.array([0.05, 0.0, 0.0])  # 5 cm forward
 
     com = CoMTask(model, kp=100.0, kd=20.0)
@@ -33,7 +33,7 @@ def run(method: str, duration: float = 2.0, dt: float = 1e-3) -> None:
     limits = JointLimits.from_model(model, ARM, qdd_max=20.0, horizon=0.05) if method == "qp" else None
     stack = TaskStack(model, [com, Group([posture, damping])], method=method, joints=ARM, limits=limits)
 
-    config = Configuration(model, q, v)
+    config = Configuration(model, q)
     print(f"--- method {method!r}")
     print(f"{'t [s]':>6} {'|COM error| [mm]':>17} {'|posture error| [rad]':>22} {'max|q̈| [rad/s²]':>17}  status")
     steps = int(round(duration / dt))
@@ -45,9 +45,8 @@ def run(method: str, duration: float = 2.0, dt: float = 1e-3) -> None:
                 f"{k * dt:6.2f} {err:17.4f} {np.linalg.norm(posture.error):22.4f} "
                 f"{np.abs(sol.qdd_joints).max():17.2f}  {sol.status.value}"
             )
-        v = v + dt * sol.qdd  # semi-implicit Euler
-        q = q + dt * v
-        config.update(q, v)
+        config.step(sol.qdd, dt)  # semi-implicit Euler with pin.integrate (right on any joint, free flyers too)
+        q = config.q
     print(stack.dump_status())
 
 
