@@ -25,6 +25,7 @@ The QPs are proxsuite dense QPs built at the first solve and warm-started on eve
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -34,10 +35,11 @@ import pinocchio as pin
 from .tasks.base import JointSpaceTask, Task
 from .tasks.checks import finite_vector, positive
 from .tasks.configuration import Configuration
+from .tasks.contacts import Contact, FrameKinematics
 from .tasks.joints import JointSubset, as_subset
 from .tasks.limits import Dynamics, JointLimits
 from .tasks.linalg import weighted_pinv
-from .tasks.qp import WarmQP
+from .tasks.solvers import DEFAULT_SOLVER, check_solver, make_qp
 
 METHODS = ("nullspace", "paper", "qp", "qp-paper", "qp-weighted")
 """The solution methods a :class:`TaskStack` offers."""
@@ -85,6 +87,11 @@ class StackSolution:
         tau: joint torques over ``dynamics.actuated`` [N·m or N] from M·q̈ + h = Sᵀτ; ``None`` without dynamics.
         status: :class:`Status`.
         message: what happened, in words (damping, active or relaxed bounds, fallbacks).
+        forces: per contact name, its force in the contact frame: a point contact's (f_t1, f_t2, f_n) [N] in its
+            normal basis, a sole's wrench (force [N], torque [N·m]) at the sole frame's origin in the sole frame;
+            zero for an inactive contact. Empty without contacts.
+        forces_world: the same in world-aligned axes (at the same point).
+        contact_variables: the raw force variables per contact (a sole's four corner forces, 12 values).
     The property ``residuals`` gives, per level, ‖J·q̈ + J̇·v − ẍ_des‖ over its tasks, unweighted [task unit/s²]
     (J̇·v left out when the stack does not compensate it). It is computed on demand from the stack's buffers, so it
     is available until the stack's next solve.
@@ -97,6 +104,9 @@ class StackSolution:
     message: str
     _stack: TaskStack = field(repr=False)
     _generation: int = field(repr=False)
+    forces: dict[str, np.ndarray] = field(default_factory=dict)
+    forces_world: dict[str, np.ndarray] = field(default_factory=dict)
+    contact_variables: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def residuals(self) -> tuple[float, ...]:
@@ -127,7 +137,7 @@ class _Level:
             sl = slice(start, start + task.dim)
             start += task.dim
             self.slices.append(sl)
-            row_scale = np.full(task.dim, np.sqrt(task.weight))
+            row_scale = np.sqrt(task.weight * task.row_weights)  # per-row weights (e.g. a frame task's axes)
             if isinstance(task, JointSpaceTask):
                 pos = _positions(task.joints, stack.joints, f"{task.name}.joints")
                 row_scale *= np.sqrt(stack.weights[pos])
@@ -203,6 +213,32 @@ class _Level:
         return float(np.sqrt(r @ r))
 
 
+@dataclass
+class _Hard:
+    """The constraints every QP level keeps, over z = [q̈ of the stack's joints, contact forces]."""
+
+    E: np.ndarray | None
+    e: np.ndarray | None
+    C: np.ndarray | None
+    l: np.ndarray | None  # noqa: E741 (proxsuite's name)
+    u: np.ndarray | None
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+
+
+class _ContactLevel:
+    """The active contacts' rows Jc·q̈ = a_c* − J̇c·v as the first level of the analytic hierarchy."""
+
+    name = "contacts"
+    full_joint_pos = None
+    excluded = np.zeros(0, dtype=np.intp)
+
+    def __init__(self, A: np.ndarray, b: np.ndarray) -> None:
+        self.A, self.b = A, b
+        self.m = len(b)
+        self.damped = False
+
+
 def _positions(subset: JointSubset, stack_joints: JointSubset, field: str) -> np.ndarray:
     try:
         return subset.positions_in(stack_joints)
@@ -226,11 +262,26 @@ class TaskStack:
         limits: joint acceleration/position/velocity limits over ``joints`` (enforced by the QP methods,
             reported as a degraded status when an analytic solution violates them).
         dynamics: equation of motion and torque limits (enforced by the QP methods); torques are returned.
-        regularization: weight of ‖q̈ − q̈_above‖²_W in each QP (picks the least-W-norm change, as eq 30 does).
+        contacts: :class:`~wbc_twmm.tasks.contacts.PointContact` / ``PlaneContact`` objects; their forces become
+            unknowns of M·q̈ + h = Sᵀτ + ΣJcᵀf (needs ``dynamics``; methods "nullspace", "qp", "qp-weighted").
+            "qp" and "qp-weighted" enforce their acceleration, friction, normal-force and CoP constraints;
+            "nullspace" puts their accelerations first in the hierarchy and returns the least-norm forces that
+            balance the passive joints, reporting what it breaks. Switch one on or off between ticks with
+            ``contact.activate()`` / ``contact.deactivate()``.
+        regularization: ρ, weight of the tie-break ‖q̈ − q̈_analytic‖²_W in each QP level relative to the level's
+            ‖A‖²_F; the level's damping is μ = max(ρ·‖A‖²_F, damping²) (see docs/tasks.md, "Robust solves").
+            Default 1e-6, and 1e-8 with contacts (their forces couple the tie-break to the tasks: at 1e-6 a COM
+            primary kept a 1e-6 m/s² bias when a friction cone bound).
         eps_abs: QP tolerance. max_iter: QP iteration limit.
+        solver: the QP back-end, ``"proxqp"`` (warm-started proxsuite, the default) or any installed ``qpsolvers``
+            solver by name (:func:`~wbc_twmm.tasks.solvers.installed_solvers`).
+        qp_shortcut: let "qp" and "qp-paper" return the analytic solution without calling the solver when it is
+            provably the QP's optimum (no dynamics, no ``movable_joints``, no damping, within the bounds; the
+            argument is in :meth:`_qp_solve`). ``False`` always runs the solver (tests, comparisons).
 
     Raises:
-        ValueError: bad method, a task twice, a task's joints outside the stack's, bad weights or limits.
+        ValueError: bad method, a task twice, a task's joints outside the stack's, bad weights or limits, an
+            unknown solver (the message lists the installed ones), contacts without dynamics.
     """
 
     def __init__(
@@ -246,9 +297,12 @@ class TaskStack:
         drift: bool | None = None,
         limits: JointLimits | None = None,
         dynamics: Dynamics | None = None,
-        regularization: float = 1e-6,
+        regularization: float | None = None,
         eps_abs: float = 1e-10,
         max_iter: int = 1000,
+        contacts: Sequence[Contact] = (),
+        solver: str = DEFAULT_SOLVER,
+        qp_shortcut: bool = True,
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -264,6 +318,8 @@ class TaskStack:
         if self.threshold < self.damping:
             raise ValueError(f"threshold ({threshold}) must be at least damping ({damping})")
         self.drift = (method not in _PAPER_METHODS) if drift is None else bool(drift)
+        if regularization is None:
+            regularization = 1e-8 if len(contacts) else 1e-6
         self.regularization = positive("regularization", regularization)
         self._eps_abs = positive("eps_abs", eps_abs)
         if not (isinstance(max_iter, int) and max_iter > 0):
@@ -290,19 +346,55 @@ class TaskStack:
             self.levels.append(_Level(tasks, name, self))
         if method == "qp-weighted" and any(len(lv.excluded) for lv in self.levels):
             raise ValueError("qp-weighted cannot honour movable_joints; use method 'qp' or restrict 'joints'")
-        self._limits = None if limits is None else limits.compile(n)
+        self._limits = None if limits is None else limits.compile(n, self.joints, model)
         self._dyn = None if dynamics is None else dynamics.compile(model)
         self._dyn_data = model.createData() if dynamics is not None else None
         self._others = np.setdiff1d(np.arange(model.nv), self.joints.idx_v)
-        self._qps: list[WarmQP] | None = None
-        self._reg_w = self.regularization * self.weights / float(np.mean(self.weights))
-        self._reg_h = np.diag(self._reg_w)
+        self.solver = check_solver(solver)
+        self._qps: list | None = None
+        self._w_norm = self.weights / float(np.mean(self.weights))
+        self._coordinate_names = [
+            name if model.nvs[jid] == 1 else f"{name}[{i}]"
+            for name, jid in zip(self.joints.names, self.joints.joint_ids, strict=True)
+            for i in range(model.nvs[jid])
+        ]
+        self._setup_contacts(model, contacts, dynamics)
         self._checked_model: int | None = id(model)
         self.last_solution: StackSolution | None = None
         self._generation = 0
         self._cols = self.joints.index_v
-        self._qp_shortcut = True  # return the analytic solution when it is the QP's optimum (see _qp_solve)
+        self._qp_shortcut = bool(qp_shortcut)  # return the analytic solution when it is the QP's optimum
         self._fast = self._fast_plan()
+
+    def _setup_contacts(self, model: pin.Model, contacts: Sequence[Contact], dynamics: Dynamics | None) -> None:
+        """Validate the contacts and allocate their force variables once (all of them, active or not)."""
+        self.contacts: tuple[Contact, ...] = tuple(contacts)
+        names = [c.name for c in self.contacts]
+        for c in self.contacts:
+            if not isinstance(c, Contact):
+                raise ValueError(f"contacts: give PointContact/PlaneContact objects, got {type(c).__name__}")
+            if tuple(c.model.names) != tuple(model.names):
+                raise ValueError(f"contact {c.name!r} was built on a different model")
+        if len(set(names)) != len(names):
+            raise ValueError(f"contacts: names must be distinct, got {names}")
+        if self.contacts and dynamics is None:
+            raise ValueError("contacts need dynamics=Dynamics(...): their forces enter M·q̈ + h = Sᵀτ + ΣJcᵀf")
+        if self.contacts and self.method in _PAPER_METHODS:
+            raise ValueError(f"contacts: method {self.method!r} takes none; use 'nullspace', 'qp' or 'qp-weighted'")
+        self._force_slices: list[slice] = []  # each contact's variables within the forces (z[n:])
+        start = 0
+        for c in self.contacts:
+            self._force_slices.append(slice(start, start + c.n_forces))
+            start += c.n_forces
+        self._nf = start
+        self._force_map = np.zeros((model.nv, self._nf))  # Σ Jcᵀ·G per unit force variable, this tick
+        self._zero_forces = np.zeros(self._nf)
+        # The QPs see the forces in units of the robot's weight, φ = f/(m·g), and the dynamics rows divided by m·g,
+        # so that every variable and row is of order one (proxsuite's tolerance is absolute).
+        self._force_unit = max(pin.computeTotalMass(model) * 9.81, 1.0)
+        self._force_reg = self.regularization  # ρ on φ
+        self._kinematics = FrameKinematics(model) if self.contacts else None
+        self._contact_level: _ContactLevel | None = None
 
     # -- solving ------------------------------------------------------------------------------------------------
     def solve(self, configuration: Configuration, qdd_other: np.ndarray | None = None) -> StackSolution:
@@ -333,36 +425,61 @@ class TaskStack:
         else:
             for level in self.levels:
                 level.assemble(configuration, cols, self.drift)
+        if self.contacts:
+            self._update_contacts(configuration)
         dyn = self._dynamics(configuration, qdd) if self._dyn is not None else None
         bounds = None
         if self._limits is not None:
             bounds = self._limits.acceleration_bounds(configuration.q[self.joints.idx_q], configuration.v[cols])
         notes: list[str] = []
         status = Status.SOLVED
+        forces = self._zero_forces
         if self.method == "nullspace":
-            x = self._nullspace()
+            x = self._nullspace(None, self._analytic_levels())
+            if self.contacts:
+                forces = self._analytic_forces(dyn, x)
         elif self.method == "paper":
             x = self._paper()
         else:
-            x, status = self._qp_solve(dyn, bounds, notes)
-        if any(lv.damped for lv in self.levels):
-            notes.append(f"damped near a singularity on {[lv.name for lv in self.levels if lv.damped]}")
+            x, forces, status = self._qp_solve(dyn, bounds, qdd, notes)
+        if self.contacts and not all(c.active for c in self.contacts):
+            forces = forces.copy()
+            for contact, sl in zip(self.contacts, self._force_slices, strict=True):
+                if not contact.active:
+                    forces[sl] = 0.0  # fixed to zero by its bounds; the solver's tolerance residue is cut
+        damped = [lv.name for lv in self._analytic_levels() if lv.damped]
+        if damped:
+            notes.append(f"damped near a singularity on {damped}")
         qdd[cols] = x
         tau = None
         if dyn is not None:
             mass, nle, _ = dyn
             act = self._dyn.actuated.idx_v
             tau = mass[act] @ qdd + nle[act]
+            if self._nf:
+                tau -= self._force_map[act] @ forces
         if self.method in ("nullspace", "paper") and (bounds is not None or tau is not None):
-            notes.extend(self._violations(x, bounds, tau))
+            notes.extend(self._violations(x, forces, bounds, tau, dyn))
         if status is Status.SOLVED and notes:
             status = Status.DEGRADED
-        return self._finish(qdd, x, tau, status, notes)
+        return self._finish(qdd, x, tau, status, notes, forces)
 
-    def _finish(self, qdd: np.ndarray, x: np.ndarray, tau: np.ndarray | None, status: Status, notes: list[str]):
+    def _finish(
+        self,
+        qdd: np.ndarray,
+        x: np.ndarray,
+        tau: np.ndarray | None,
+        status: Status,
+        notes: list[str],
+        forces: np.ndarray | None = None,
+    ) -> StackSolution:
         self._generation += 1
         message = "; ".join(notes) if notes else "all levels solved"
-        solution = StackSolution(qdd, x, tau, status, message, self, self._generation)
+        local, world, raw = {}, {}, {}
+        for contact, sl in zip(self.contacts, self._force_slices, strict=True):
+            raw[contact.name] = forces[sl].copy()
+            local[contact.name], world[contact.name] = contact.wrench(raw[contact.name])
+        solution = StackSolution(qdd, x, tau, status, message, self, self._generation, local, world, raw)
         self.last_solution = solution
         return solution
 
@@ -455,13 +572,17 @@ class TaskStack:
             level.damped |= damped
         return pinv
 
-    def _nullspace(self, partial: list[np.ndarray] | None = None) -> np.ndarray:
-        """Strict-priority solution; ``partial`` receives the solution after each level (for the QP's tie-break)."""
+    def _nullspace(self, partial: list[np.ndarray] | None = None, levels: Sequence | None = None) -> np.ndarray:
+        """Strict-priority solution; ``partial`` receives the solution after each level (for the QP's tie-break).
+
+        ``levels``: the hierarchy (default: the stack's levels; with contacts, the contact level first).
+        """
+        levels = self.levels if levels is None else levels
         n = self.n
         x = np.zeros(n)
         proj = None  # the null-space projector of the levels above; None means identity
         first: tuple[np.ndarray, np.ndarray] | None = None  # (A⁺, A) of level 1
-        for k, level in enumerate(self.levels):
+        for k, level in enumerate(levels):
             level.damped = False
             if level.full_joint_pos is not None:
                 # A reference φ on every joint, measured in W: x + P·(φ − x). Nothing is left for lower levels.
@@ -475,7 +596,7 @@ class TaskStack:
                 else:
                     x = phi
                 if partial is not None:
-                    partial.extend([x] * (len(self.levels) - k))
+                    partial.extend([x] * (len(levels) - k))
                 return x
             if first is not None:
                 proj = np.eye(n) - first[0] @ first[1]
@@ -491,7 +612,7 @@ class TaskStack:
                 x = x + pinv @ (level.b - level.A @ x)
             if partial is not None:
                 partial.append(x)
-            if k == len(self.levels) - 1:
+            if k == len(levels) - 1:
                 break
             exact = pinv if (A_step is A_proj and not level.damped) else self._pinv(A_proj, None)
             if k == 0 and not len(level.excluded):
@@ -518,68 +639,125 @@ class TaskStack:
         return x
 
     # -- QP -------------------------------------------------------------------------------------------------------
-    def _build_qps(self) -> list[WarmQP]:
+    def _build_qps(self) -> list:
+        """One back-end per level (one for "qp-weighted"), sized for z = [q̈ of the stack's joints, forces]."""
         n_pass = 0 if self._dyn is None or self._dyn.passive is None else self._dyn.passive.nv
-        n_in = 0 if self._dyn is None else self._dyn.actuated.nv
-        box = self._limits is not None
-        make = lambda n_eq: WarmQP(self.n, n_eq, n_in, box, self._eps_abs, self._max_iter)  # noqa: E731
+        n_hard = n_pass + sum(c.dim for c in self.contacts)
+        n_in = (0 if self._dyn is None else self._dyn.actuated.nv) + sum(len(c.cone) for c in self.contacts)
+        box = self._limits is not None or bool(self.contacts)
+        nz = self.n + self._nf
+        make = lambda n_eq: make_qp(self.solver, nz, n_eq, n_in, box, self._eps_abs, self._max_iter)  # noqa: E731
         if self.method == "qp-weighted":
-            return [make(n_pass)]
+            return [make(n_hard)]
         qps, above = [], 0
         for level in self.levels:
-            qps.append(make(above + len(level.excluded) + n_pass))
+            qps.append(make(above + len(level.excluded) + n_hard))
             above += level.m
         return qps
 
-    def _qp_solve(self, dyn, bounds, notes: list[str]) -> tuple[np.ndarray, Status]:
-        if self._qps is None:
-            self._qps = self._build_qps()
-        n = self.n
+    def _hard(self, dyn, bounds, qdd: np.ndarray) -> _Hard:
+        """The constraints every level keeps, over z = [q̈ (n), f (n_forces)]: dynamics, contacts, cones, bounds.
+
+        Equalities: the passive rows M_p·q̈ + h_p − J_pᵀ·f = 0 and each active contact's Jc·q̈ = a_c* − J̇c·v (an
+        inactive contact's rows are zero). Inequalities: τ_min ≤ M_a·q̈ + h_a − J_aᵀ·f ≤ τ_max, and each active
+        contact's friction, normal-force and CoP rows (an inactive one's are unbounded). Box: the joint bounds on
+        q̈, and zero forces for the inactive contacts. Forces as φ = f/(m·g), dynamics rows divided by m·g.
+        """
+        n, nz = self.n, self.n + self._nf
         cols = self.joints.idx_v
-        eq_dyn: tuple[np.ndarray, np.ndarray] | None = None
-        C = lo = hi = None
+        E_rows, e_vals, C_rows, l_vals, u_vals = [], [], [], [], []
+        lb = ub = None
         if dyn is not None:
-            mass, _, nle = dyn
+            mass, _, bias = dyn
+            unit = self._force_unit if self._nf else 1.0
+            force_map = self._force_map
             act = self._dyn.actuated.idx_v
-            C = mass[np.ix_(act, cols)]
-            lo, hi = self._dyn.tau_lo - nle[act], self._dyn.tau_hi - nle[act]
+            C_rows.append(np.hstack([mass[np.ix_(act, cols)] / unit, -force_map[act]]))
+            l_vals.append((self._dyn.tau_lo - bias[act]) / unit)
+            u_vals.append((self._dyn.tau_hi - bias[act]) / unit)
             if self._dyn.passive is not None:
                 pas = self._dyn.passive.idx_v
-                eq_dyn = (mass[np.ix_(pas, cols)], -nle[pas])
-        lb = ub = None
+                E_rows.append(np.hstack([mass[np.ix_(pas, cols)] / unit, -force_map[pas]]))
+                e_vals.append(-bias[pas] / unit)
+        if self.contacts:
+            lb, ub = np.full(nz, -np.inf), np.full(nz, np.inf)
+            for contact, local in zip(self.contacts, self._force_slices, strict=True):
+                sl = slice(n + local.start, n + local.stop)
+                rows = np.zeros((contact.dim, nz))
+                cone = np.zeros((len(contact.cone), nz))
+                cone[:, sl] = contact.cone
+                if contact.active:
+                    rows[:, :n] = contact.jacobian[:, cols]
+                    target = contact.acceleration - contact.drift
+                    if len(self._others):
+                        target = target - contact.jacobian[:, self._others] @ qdd[self._others]
+                    e_vals.append(target)
+                    l_vals.append(contact.cone_lo / self._force_unit)
+                    u_vals.append(contact.cone_hi / self._force_unit)
+                else:
+                    e_vals.append(np.zeros(contact.dim))
+                    l_vals.append(np.full(len(contact.cone), -np.inf))
+                    u_vals.append(np.full(len(contact.cone), np.inf))
+                    lb[sl] = ub[sl] = 0.0
+                E_rows.append(rows)
+                C_rows.append(cone)
         if bounds is not None:
-            lb, ub, relaxed = bounds
-            if relaxed.any():
-                names = [self.joints.names[i] for i in np.flatnonzero(relaxed)] if len(self.joints) == n else relaxed
-                notes.append(f"position/velocity limits unreachable within the acceleration bounds on {names}")
+            if lb is None:
+                lb, ub = bounds[0], bounds[1]
+            else:
+                lb[:n], ub[:n] = bounds[0], bounds[1]
+        E = np.vstack(E_rows) if E_rows else None
+        C = np.vstack(C_rows) if C_rows else None
+        return _Hard(
+            E,
+            np.concatenate(e_vals) if E_rows else None,
+            C,
+            np.concatenate(l_vals) if C_rows else None,
+            np.concatenate(u_vals) if C_rows else None,
+            lb,
+            ub,
+        )
+
+    def _qp_solve(self, dyn, bounds, qdd: np.ndarray, notes: list[str]) -> tuple[np.ndarray, np.ndarray, Status]:
+        """(q̈ of the stack's joints, contact forces, status) from the QP hierarchy (or the single weighted QP)."""
+        if self._qps is None:
+            self._qps = self._build_qps()
+        if bounds is not None and bounds[2].any():
+            relaxed = bounds[2]
+            names = [self._coordinate_name(i) for i in np.flatnonzero(relaxed)]
+            notes.append(f"position/velocity limits unreachable within the acceleration bounds on {names}")
+        hard = self._hard(dyn, bounds, qdd)
         if self.method == "qp-weighted":
             for level in self.levels:
                 level.damped = False
             A_all = np.vstack([lv.A for lv in self.levels])
             b_all = np.concatenate([lv.b for lv in self.levels])
             scale = _objective_scale(A_all)
-            H = (A_all.T @ A_all) / scale + self._reg_h
-            eq = eq_dyn if eq_dyn is not None else (None, None)
-            x, ok, name = self._qps[0].solve(H, -(A_all.T @ b_all) / scale, *eq, C, lo, hi, lb, ub)
+            H, g = self._objective(A_all, b_all, scale, np.zeros(self.n), self._zero_forces, True)
+            z, ok, name = self._qps[0].solve(H, g, hard.E, hard.e, hard.C, hard.l, hard.u, hard.lb, hard.ub)
             if not ok:
-                return self._fallback(name, 1, lb, ub, notes)
-            return x, Status.SOLVED
+                return self._fallback(name, 1, dyn, hard, notes)
+            self._note_active_bounds(z, hard, None, notes)
+            return z[: self.n], z[self.n :] * self._force_unit, Status.SOLVED
         if self.method == "qp-paper":
-            return self._qp_paper(dyn, lb, ub, C, lo, hi, eq_dyn, notes)
+            return self._qp_paper(dyn, hard, notes)
         # Tie-break toward the analytic strict-priority solution of each level: when no bound is active it is that
         # level's optimum, so the regularisation then biases nothing; otherwise it picks the closest optimum.
         targets: list[np.ndarray] = []
-        self._nullspace(targets)
+        self._nullspace(targets, self._analytic_levels())
+        if self._contact_level is not None:
+            targets = targets[1:]
         # Shortcut. Without dynamics, movable_joints restrictions or damping, the final analytic solution x lies in
         # the set of minimisers of every level (given the levels above) of the unbounded hierarchy. If x also lies
         # within the bounds, each bounded QP reaches the unbounded optimum, so its equalities for the levels below
         # are the unbounded ones; the last QP then has x as its unique minimiser (least squares optimal, tie-break
         # term zero). So x is the QP hierarchy's answer, obtained without calling the solver.
-        if self._qp_shortcut and self._analytic_is_optimal(dyn, targets[-1], lb, ub):
-            return targets[-1], Status.SOLVED
-        return self._sequential_qps(targets, C, lo, hi, lb, ub, eq_dyn, notes)
+        if self._qp_shortcut and self._analytic_is_optimal(dyn, targets[-1], hard.lb, hard.ub):
+            return targets[-1], self._zero_forces, Status.SOLVED
+        forces = self._analytic_forces(dyn, targets[-1]) / self._force_unit if self.contacts else self._zero_forces
+        return self._sequential_qps(targets, forces, hard, dyn, notes)
 
-    def _qp_paper(self, dyn, lb, ub, C, lo, hi, eq_dyn, notes: list[str]) -> tuple[np.ndarray, Status]:
+    def _qp_paper(self, dyn, hard: _Hard, notes: list[str]) -> tuple[np.ndarray, np.ndarray, Status]:
         """Eq 31 as a QP hierarchy: each level asks for what eq 31's solution x₃₁ gives it, under the bounds.
 
         With b_k = A_k·x₃₁ every level is met exactly by x₃₁, so when x₃₁ satisfies the bounds it is the answer
@@ -587,51 +765,111 @@ class TaskStack:
         acceleration as the bounds allow, the lower levels what remains, and the tie-break pulls toward x₃₁.
         """
         x_paper = self._paper()
-        if self._qp_shortcut and self._analytic_is_optimal(dyn, x_paper, lb, ub):
-            return x_paper, Status.SOLVED
+        if self._qp_shortcut and self._analytic_is_optimal(dyn, x_paper, hard.lb, hard.ub):
+            return x_paper, self._zero_forces, Status.SOLVED
         requested = [level.b for level in self.levels]
         for level in self.levels:
             level.b = level.A @ x_paper
         try:
-            return self._sequential_qps([x_paper] * len(self.levels), C, lo, hi, lb, ub, eq_dyn, notes)
+            return self._sequential_qps([x_paper] * len(self.levels), self._zero_forces, hard, dyn, notes)
         finally:
             for level, b in zip(self.levels, requested, strict=True):
                 level.b = b
 
-    def _sequential_qps(self, targets, C, lo, hi, lb, ub, eq_dyn, notes: list[str]) -> tuple[np.ndarray, Status]:
-        """One warm-started QP per level, each keeping the levels above at their optimum (strict priority)."""
-        n = self.n
-        reg_w = self._reg_w
-        x_prev = np.zeros(n)
-        status = Status.SOLVED
+    def _objective(
+        self, A: np.ndarray, b: np.ndarray, scale: float, target: np.ndarray, force_target: np.ndarray, damped: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """H, g of (‖A·q̈ − b‖² + μ·‖q̈ − t‖²_W + ρ_f·‖f − f_t‖²)/‖A‖²_F.
+
+        μ = ρ·‖A‖²_F, raised to the damping λ² when ``damped`` (the level's analytic inverse was damped: σ < ε).
+        """
+        n, nz = self.n, self.n + self._nf
+        mu = max(self.regularization, self.damping * self.damping / scale) if damped else self.regularization
+        reg_w = mu * self._w_norm
+        H = np.zeros((nz, nz))
+        H[:n, :n] = (A.T @ A) / scale
+        H[np.arange(n), np.arange(n)] += reg_w
+        g = np.empty(nz)
+        g[:n] = -(A.T @ b) / scale - reg_w * target
+        if self._nf:
+            H[np.arange(n, nz), np.arange(n, nz)] = self._force_reg
+            g[n:] = -self._force_reg * force_target
+        return H, g
+
+    def _sequential_qps(self, targets, forces, hard: _Hard, dyn, notes: list[str]) -> tuple:
+        """One QP per level, each keeping the levels above at their optimum (strict priority); ``forces``: φ_t."""
+        n, nz = self.n, self.n + self._nf
+        z_prev = np.zeros(nz)
         for k, (level, qp) in enumerate(zip(self.levels, self._qps, strict=True)):
-            scale = _objective_scale(level.A)
-            H = (level.A.T @ level.A) / scale + self._reg_h
-            g = -(level.A.T @ level.b) / scale - reg_w * targets[k]
-            blocks = [lv.A for lv in self.levels[:k]]
-            values = [lv.A @ x_prev for lv in self.levels[:k]]
+            H, g = self._objective(level.A, level.b, _objective_scale(level.A), targets[k], forces, level.damped)
+            blocks = [np.hstack([lv.A, np.zeros((lv.m, nz - n))]) for lv in self.levels[:k]]
+            values = [lv.A @ z_prev[:n] for lv in self.levels[:k]]
             if len(level.excluded):
-                blocks.append(np.eye(n)[level.excluded])
-                values.append(x_prev[level.excluded])
-            if eq_dyn is not None:
-                blocks.append(eq_dyn[0])
-                values.append(eq_dyn[1])
-            if len(blocks) > 1:
+                blocks.append(np.eye(nz)[level.excluded])
+                values.append(z_prev[level.excluded])
+            if hard.E is not None:
+                blocks.append(hard.E)
+                values.append(hard.e)
+            A_eq = b_eq = None
+            if blocks:
                 A_eq, b_eq = np.vstack(blocks), np.concatenate(values)
-            else:
-                A_eq, b_eq = (blocks[0], values[0]) if blocks else (None, None)
-            x, ok, name = qp.solve(H, g, A_eq, b_eq, C, lo, hi, lb, ub)
+            z, ok, name = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+            if ok and not level.damped and np.abs(z[:n] - targets[k]).max() > 1e-9 * (1.0 + np.abs(targets[k]).max()):
+                # A bound moved the optimum away from the tie-break target, which then biases the level by O(ρ):
+                # one proximal step (the same QP, tie-break toward this solution) cuts the bias by another O(ρ).
+                H, g = self._objective(level.A, level.b, _objective_scale(level.A), z[:n], z[n:], False)
+                z, ok, name = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+            if ok and not math.isfinite(float(z @ z)):
+                ok, name = False, f"{name} with a non-finite solution"
             if not ok:
                 if k == 0:
-                    return self._fallback(name, 1, lb, ub, notes)
+                    return self._fallback(name, 1, dyn, hard, notes)
                 notes.append(f"QP of level {k + 1} ({level.name!r}) ended with {name}: kept the levels above")
-                return x_prev, Status.DEGRADED
-            x_prev = x
-        primary = self.levels[0]
-        res = primary.residual(x_prev)
-        if res > 1e-6 * (1.0 + float(np.abs(primary.b / primary.scale).max())):
-            notes.append(f"bounds active: primary {primary.name!r} residual {res:.3g} (task unit/s²)")
-        return x_prev, status
+                return z_prev[:n], z_prev[n:] * self._force_unit, Status.DEGRADED
+            z_prev = z
+        self._note_active_bounds(z_prev, hard, targets, notes)
+        return z_prev[:n], z_prev[n:] * self._force_unit, Status.SOLVED
+
+    def _note_active_bounds(self, z: np.ndarray, hard: _Hard, targets, notes: list[str]) -> None:
+        """Name the bounds that are active (zero slack) when a level's residual exceeds its unbounded optimum's.
+
+        A level lost something to the bounds if its residual is worse than that of the analytic target (the
+        unbounded hierarchy, or the request itself for "qp-weighted"); the bounds named are the ones the solution
+        sits on (slack ≤ 1e-9 relative), not inferred from the residual.
+        """
+        n = self.n
+        lost = []
+        for k, level in enumerate(self.levels):
+            res = level.residual(z[:n])
+            free = 0.0 if targets is None else level.residual(targets[k])
+            if res > free + 1e-6 * (1.0 + float(np.abs(level.b / level.scale).max())):
+                lost.append(f"{level.name!r} residual {res:.3g} (unbounded {free:.3g})")
+        if not lost:
+            return
+        active = []
+        if hard.lb is not None:
+            x, lb, ub = z[:n], hard.lb[:n], hard.ub[:n]
+            tol = 1e-9 * (1.0 + np.abs(x))
+            at = np.flatnonzero((x - lb <= tol) | (ub - x <= tol))
+            if len(at):
+                active.append(f"joint bounds on {[self._coordinate_name(i) for i in at]}")
+        if hard.C is not None:
+            row = hard.C @ z
+            tol = 1e-9 * (1.0 + np.abs(row))
+            at = (row - hard.l <= tol) | (hard.u - row <= tol)
+            n_act = 0 if self._dyn is None else self._dyn.actuated.nv
+            if at[:n_act].any():
+                act = self._dyn.actuated
+                names = [j for j, jid in zip(act.names, act.joint_ids, strict=True) for _ in range(self.model.nvs[jid])]
+                active.append(f"torque bounds on {[names[i] for i in np.flatnonzero(at[:n_act])]}")
+            start = n_act
+            for contact in self.contacts:
+                stop = start + len(contact.cone)
+                if contact.active and at[start:stop].any():
+                    active.append(f"friction/normal-force/CoP bounds of contact {contact.name!r}")
+                start = stop
+        what = "; ".join(active) if active else "no bound at zero slack (solver tolerance)"
+        notes.append(f"bounds active ({what}): " + ", ".join(lost))
 
     def _analytic_is_optimal(self, dyn, x: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool:
         """Whether the strict-priority solution ``x`` is the hierarchical QP's solution (see :meth:`_qp_solve`)."""
@@ -639,17 +877,57 @@ class TaskStack:
             return False
         return lb is None or bool(np.all((lb <= x) & (x <= ub)))
 
-    def _fallback(self, name: str, level: int, lb, ub, notes: list[str]) -> tuple[np.ndarray, Status]:
-        x = self._nullspace()
-        if lb is not None:
-            x = np.clip(x, lb, ub)
+    def _fallback(self, name: str, level: int, dyn, hard: _Hard, notes: list[str]):
+        x = self._nullspace(None, self._analytic_levels())
+        if hard.lb is not None:
+            x = np.clip(x, hard.lb[: self.n], hard.ub[: self.n])
         notes.append(
             f"QP of level {level} ended with {name}: returned the unbounded null-space solution"
-            + (" clipped to the acceleration bounds" if lb is not None else "")
+            + (" clipped to the acceleration bounds" if hard.lb is not None else "")
         )
-        return x, Status.INFEASIBLE
+        forces = self._analytic_forces(dyn, x) if self.contacts else self._zero_forces
+        return x, forces, Status.INFEASIBLE
 
-    def _violations(self, x: np.ndarray, bounds, tau: np.ndarray | None) -> list[str]:
+    # -- contacts -------------------------------------------------------------------------------------------------
+    def _update_contacts(self, configuration: Configuration) -> None:
+        """Contact Jacobians, drifts, Baumgarte targets and force maps of this tick; the contact level's rows."""
+        self._kinematics.update(configuration)
+        cols = self.joints.idx_v
+        rows, values = [], []
+        for contact, sl in zip(self.contacts, self._force_slices, strict=True):
+            contact.update(self._kinematics)
+            self._force_map[:, sl] = contact.force_map
+            if contact.active:
+                rows.append(contact.jacobian[:, cols])
+                values.append(contact.acceleration - contact.drift)
+        self._contact_level = _ContactLevel(np.vstack(rows), np.concatenate(values)) if rows else None
+
+    def _analytic_levels(self) -> list:
+        """The levels of the analytic hierarchy: the active contacts first (hard), then the stack's."""
+        return self.levels if self._contact_level is None else [self._contact_level, *self.levels]
+
+    def _analytic_forces(self, dyn, x: np.ndarray) -> np.ndarray:
+        """Least-norm contact forces that give the passive rows M_p·q̈ + h_p = J_pᵀ·f (zero without passive joints)."""
+        forces = np.zeros(self._nf)
+        if dyn is None or self._dyn.passive is None:
+            return forces
+        mass, _, bias = dyn
+        pas = self._dyn.passive.idx_v
+        free = np.concatenate(
+            [np.arange(sl.start, sl.stop) for c, sl in zip(self.contacts, self._force_slices, strict=True) if c.active]
+            or [np.zeros(0, dtype=np.intp)]
+        )
+        if len(free):
+            rhs = mass[np.ix_(pas, self.joints.idx_v)] @ x + bias[pas]
+            forces[free] = np.linalg.lstsq(self._force_map[np.ix_(pas, free)], rhs, rcond=1e-12)[0]
+        return forces
+
+    def _coordinate_name(self, i: int) -> str:
+        """The name of the joint that owns the stack's velocity coordinate ``i``."""
+        return self._coordinate_names[i]
+
+    def _violations(self, x: np.ndarray, forces: np.ndarray, bounds, tau: np.ndarray | None, dyn) -> list[str]:
+        """What an analytic solution breaks: the bounds, torque limits, friction cones and passive dynamics."""
         notes = []
         if bounds is not None:
             lb, ub, _ = bounds
@@ -658,6 +936,16 @@ class TaskStack:
         if tau is not None and self._dyn is not None:
             if (tau < self._dyn.tau_lo - 1e-9).any() or (tau > self._dyn.tau_hi + 1e-9).any():
                 notes.append(f"torque bounds violated (method {self.method!r} ignores them)")
+        for contact, sl in zip(self.contacts, self._force_slices, strict=True):
+            row = contact.cone @ forces[sl]
+            if contact.active and ((row < contact.cone_lo - 1e-9).any() or (row > contact.cone_hi + 1e-9).any()):
+                notes.append(f"friction/normal-force/CoP bounds of {contact.name!r} violated (method {self.method!r})")
+        if self.contacts and dyn is not None and self._dyn.passive is not None:
+            mass, _, bias = dyn
+            pas = self._dyn.passive.idx_v
+            gap = mass[np.ix_(pas, self.joints.idx_v)] @ x + bias[pas] - self._force_map[pas] @ forces
+            if float(np.abs(gap).max()) > 1e-6 * (1.0 + float(np.abs(bias[pas]).max())):
+                notes.append(f"the contacts cannot balance the passive joints (gap {np.abs(gap).max():.3g} N or N·m)")
         return notes
 
     # -- reporting ----------------------------------------------------------------------------------------------

@@ -54,36 +54,98 @@ class JointLimits:
 
     @classmethod
     def from_model(
-        cls, model: pin.Model, joints: JointSubset | Sequence[str], qdd_max: ArrayLike, horizon: float = 0.01
+        cls,
+        model: pin.Model,
+        joints: JointSubset | Sequence[str] | None = None,
+        qdd_max: ArrayLike = np.inf,
+        horizon: float = 0.01,
     ) -> JointLimits:
-        """Position and velocity limits read from the model (URDF ``<limit>``) plus acceleration limits."""
-        subset = as_subset(model, joints, "joints")
-        assert subset is not None
+        """Position and velocity limits read from the model (URDF ``<limit>``) plus acceleration limits.
+
+        Sized by the model: velocity and acceleration limits on every velocity coordinate of ``joints`` (default:
+        every joint), position limits on the configuration of the joints with nq = nv. A free-flyer or
+        spherical root (nq ≠ nv) and continuous joints get no position limit; Pinocchio's "no limit" value
+        (±DBL_MAX) becomes ±inf.
+        """
+        subset = as_subset(model, joints, "joints") or JointSubset.all(model)
         return cls(
             qdd_max=qdd_max,
-            q_min=model.lowerPositionLimit[subset.idx_q],
-            q_max=model.upperPositionLimit[subset.idx_q],
-            v_max=model.velocityLimit[subset.idx_v],
+            q_min=_unlimited(model.lowerPositionLimit[subset.idx_q]),
+            q_max=_unlimited(model.upperPositionLimit[subset.idx_q]),
+            v_max=_unlimited(model.velocityLimit[subset.idx_v]),
             horizon=horizon,
         )
 
-    def compile(self, n: int) -> _CompiledLimits:
-        """Validated arrays for ``n`` joints.
+    def compile(self, n: int, joints: JointSubset | None = None, model: pin.Model | None = None) -> _CompiledLimits:
+        """Validated arrays for the ``n`` velocity coordinates of ``joints``.
+
+        ``q_min`` and ``q_max`` may have one entry per velocity coordinate (shape (n,)) or per configuration
+        coordinate of ``joints`` (shape (joints.nq,)); either way only joints with nq = nv get position limits
+        (a free flyer's quaternion or a continuous joint's (cos, sin) have none).
 
         Raises:
             ValueError: naming the field, for a wrong size, NaN, an empty interval or a non-positive horizon.
         """
         hi = _broadcast("limits.qdd_max", self.qdd_max, n, np.inf)
         lo = _broadcast("limits.qdd_min", self.qdd_min, n, -np.inf) if self.qdd_min is not None else -hi
-        q_lo = _broadcast("limits.q_min", self.q_min, n, -np.inf)
-        q_hi = _broadcast("limits.q_max", self.q_max, n, np.inf)
         v_max = _broadcast("limits.v_max", self.v_max, n, np.inf)
+        pos_v, pos_q = _position_coordinates(n, joints, model)
+        nq = n if joints is None else joints.nq
+        q_lo = _position_limit("limits.q_min", self.q_min, n, nq, pos_v, pos_q, -np.inf)
+        q_hi = _position_limit("limits.q_max", self.q_max, n, nq, pos_v, pos_q, np.inf)
         for field, low, high in (("qdd", lo, hi), ("q", q_lo, q_hi)):
             if (low > high).any():
                 raise ValueError(f"limits.{field}_min must not exceed limits.{field}_max")
         if (v_max < 0).any():
             raise ValueError("limits.v_max must be non-negative")
-        return _CompiledLimits(lo, hi, q_lo, q_hi, v_max, positive("limits.horizon", self.horizon))
+        return _CompiledLimits(lo, hi, q_lo, q_hi, v_max, positive("limits.horizon", self.horizon), pos_v, pos_q)
+
+
+def _unlimited(values: np.ndarray) -> np.ndarray:
+    """Pinocchio's ±DBL_MAX ("no limit") as ±inf."""
+    out = np.array(values, dtype=float)
+    out[np.abs(out) >= 1e300] = np.inf * np.sign(out[np.abs(out) >= 1e300])
+    return out
+
+
+def _position_coordinates(n: int, joints: JointSubset | None, model: pin.Model | None) -> tuple[np.ndarray, np.ndarray]:
+    """(positions in v, positions in the joints' q) of the coordinates of joints with nq = nv (others: no limit)."""
+    if joints is None or model is None:
+        idx = np.arange(n)
+        return idx, idx
+    pos_v, pos_q = [], []
+    off_v = off_q = 0
+    for jid in joints.joint_ids:
+        nq, nv = int(model.nqs[jid]), int(model.nvs[jid])
+        if nq == nv:
+            pos_v.extend(range(off_v, off_v + nv))
+            pos_q.extend(range(off_q, off_q + nq))
+        off_v += nv
+        off_q += nq
+    return np.array(pos_v, dtype=np.intp), np.array(pos_q, dtype=np.intp)
+
+
+def _position_limit(
+    field: str, value: ArrayLike | None, n: int, nq: int, pos_v: np.ndarray, pos_q: np.ndarray, default: float
+) -> np.ndarray:
+    """A position limit per velocity coordinate (``default`` where the joint has nq ≠ nv)."""
+    out = np.full(n, default)
+    if value is None:
+        return out
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        out[pos_v] = float(arr)
+        return out
+    if arr.shape == (n,):
+        arr = _broadcast(field, arr, n, default)
+        out[pos_v] = arr[pos_v]
+        return out
+    if arr.shape == (nq,):
+        arr = _broadcast(field, arr, nq, default)
+        out[pos_v] = arr[pos_q]
+        return out
+    sizes = f"({n},) per velocity coordinate" + (f" or ({nq},) per configuration coordinate" if nq != n else "")
+    raise ValueError(f"{field} must be a scalar or have shape {sizes}, got shape {arr.shape}")
 
 
 @dataclass
@@ -94,6 +156,8 @@ class _CompiledLimits:
     q_hi: np.ndarray
     v_max: np.ndarray
     horizon: float
+    pos_v: np.ndarray  # the velocity coordinates of joints with nq = nv (the only ones with position limits)
+    pos_q: np.ndarray  # their coordinates in the joints' q
 
     def __post_init__(self) -> None:
         # Without position and velocity limits the bounds are the acceleration bounds themselves (ordered, so
@@ -102,9 +166,16 @@ class _CompiledLimits:
             np.all(self.q_lo == -np.inf) and np.all(self.q_hi == np.inf) and np.all(self.v_max == np.inf)
         )
         self._never_relaxed = np.zeros(len(self.qdd_lo), dtype=bool)
+        n = len(self.qdd_lo)
+        self._identity = len(self.pos_q) == n and bool(np.all(self.pos_q == np.arange(n)))
+        self._angle = np.zeros(n)  # q in v order; zero where nq ≠ nv (no position limit there)
 
     def acceleration_bounds(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(lb, ub, relaxed): bounds on q̈ [rad/s²] at state (q, v) (read-only arrays: do not modify them).
+
+        Args:
+            q: configuration of the stack's joints, shape (joints.nq,) (a free flyer's 7 coordinates included).
+            v: their velocities, shape (n,).
 
         ``relaxed`` marks joints whose position/velocity bound could not be met within the acceleration bounds;
         there only the acceleration bounds are kept.
@@ -112,8 +183,13 @@ class _CompiledLimits:
         if self._acceleration_only:
             return self.qdd_lo, self.qdd_hi, self._never_relaxed
         h = self.horizon
+        if self._identity:
+            angle = q
+        else:
+            angle = self._angle
+            angle[self.pos_v] = q[self.pos_q]
         with np.errstate(invalid="ignore"):
-            drift = q + v * h
+            drift = angle + v * h
             lb = np.maximum.reduce([self.qdd_lo, 2.0 * (self.q_lo - drift) / (h * h), (-self.v_max - v) / h])
             ub = np.minimum.reduce([self.qdd_hi, 2.0 * (self.q_hi - drift) / (h * h), (self.v_max - v) / h])
         relaxed = lb > ub
