@@ -11,13 +11,43 @@ each arm motor is a separate rotor state. The generalised forces on the link sid
   the centroidal angular momentum unchanged (``tests/test_plant.py``). The axle frame (joints ``base_x``,
   ``base_z``) does not turn and takes no torque;
 - the wheel-terrain contact force at every penetrating feature (:mod:`wbc_twmm.terrain`), passed to ``pin.aba``
-  as an external force on the wheel joint: normal F_n = max(0, k·δ + c·δ̇), tangential −μ·F_n·tanh(v_slip/v_s).
+  as an external force on the wheel joint: normal F_n = max(0, k·δ + c·δ̇), tangential −μ·F_n·tanh(v_slip/v_s)
+  (bounded within a step, below).
 
 Each arm motor obeys J_m·θ̈m = K_t·sat(i) − τs − D·θ̇m (the flexible-joint model of Spong: the rotor's gyroscopic
 coupling with the link is neglected, as is usual for geared motors).
 
 Time stepping is semi-implicit (symplectic) Euler at ``dt`` (0.1 ms by default): velocities from the
-accelerations, then positions from the new velocities. ``tests/test_plant.py`` shows its energy behaviour.
+accelerations, then positions from the new velocities. ``tests/test_plant.py`` shows its energy behaviour. One
+step is one compiled kernel (the forces, :mod:`wbc_twmm._plant_kernels`), ``pin.aba`` and a second kernel (the
+update); :meth:`Plant.advance` runs a control period's substeps with one kernel call between two ``aba``.
+
+**Friction bounded so that it cannot overshoot zero slip.** Both tanh frictions are explicit: the step's
+friction impulse h·F changes the slip s (the contact point's tangential velocity) by −h·W·F, with W = J·M⁻¹·Jᵀ
+the inverse effective mass of the contact point along the tangent. Near zero slip F ≈ −(μ·F_n/v_s)·s, so the
+slip is multiplied each step by 1 − h·μ·F_n·W/v_s: past h·μ·F_n·W/v_s = 1 it changes sign every step, past 2
+it grows (the explicit limit 2·v_s/(μ·h·W), 708 N here; a 6e6 N/m tyre at a plate edge goes far beyond). A
+lower bound of the effective mass needs no extra dynamics: the kinetic energy of the robot moving the rim point
+at unit tangential speed is at least the wheel's own, ½·m_w·|v_c|² + ½·I_w·ω² with t·(v_c + ω ŷ × r) = 1,
+whose least value over v_c, ω is ½·m_rim with
+
+    1/m_rim = 1/m_w + |r|²/I_w <= 1/m_w + R²/I_w,   so   W <= 1/m_rim   (every pose),
+
+the wheel's centre of mass on its axle (2.83 kg for the default wheel; upright, the body and arm on their free
+pivots add nothing to a horizontal push, so it is the true value there). The friction of each of the N contacts
+that push is therefore capped at the impulse that brings a rim of mass m_rim to zero slip within the step,
+
+    F = −sign(s)·min(μ·F_n·|tanh(s/v_s)|, m_rim·|s|/(N·h)).
+
+Written F_j = −β_j·s_j with 0 <= β_j <= m_rim/(N·h), the slips' explicit update is s' = (I − h·W·B)·s with
+eigenvalues of h·W·B (those of h·B^½·W·B^½ >= 0) at most h·Σ_j β_j·W_jj <= 1: the friction alone never flips
+the slip, whatever the tyre's stiffness, the load or the step. Where μ·F_n·N·h/(v_s·m_rim) < 1 (F_n below
+354 N on one contact, the default tyre's static load is 234 N) the cap never acts and the friction is the
+regularised Coulomb law above; the default tyre exceeds it briefly at plate edges (422-731 N), exactly where
+the explicit friction overshot. The bearing's Coulomb term is capped the same way, |F_c·tanh(Δω/v_0)| <=
+I_rel·|Δω|/h with 1/I_rel = 1/I_w + 1/I_b and I_b = I_b,c + |c_b|²·m_w·m_b/(m_w + m_b) the least inertia the body
+(mass m_b, centre c_b from the axle, inertia I_b,c about it) shows about a free axle; at the defaults
+h·F_c/(v_0·I_rel) = 0.04, so the cap is far from acting. The viscous terms stay explicit (their h·D·W is small).
 
 The controller sees only :meth:`Plant.measure` (encoders, inclinometer/gyro, currents). :meth:`Plant.truth`
 exposes the simulator's internal state for logging and tests only.
@@ -26,12 +56,14 @@ exposes the simulator's internal state for logging and tests only.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from . import _plant_kernels as _kernels
 from .model import TwmmRobot
 from .terrain import Terrain
 
@@ -120,6 +152,10 @@ class SensorParams:
         for name in ("body_angle_bias", "body_rate_bias"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"SensorParams.{name} must be finite")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
+            raise TypeError(f"SensorParams.seed must be a whole number >= 0, got {self.seed!r}")
+        if self.seed < 0:
+            raise ValueError(f"SensorParams.seed must be a whole number >= 0, got {self.seed!r}")
         h = self.inclinometer_height
         if h is not None and not (math.isfinite(h) and h >= 0.0):
             raise ValueError(f"SensorParams.inclinometer_height must be None or >= 0 [m], got {h!r}")
@@ -204,7 +240,6 @@ class Plant:
         self.terrain = terrain or Terrain()
         self.sensors = sensors or SensorParams()
         self.dt = dt
-        p = robot.params
         self._model = robot.model
         self._data = robot.model.createData()
         self._truth_data = robot.model.createData()  # for ground truth, apart from the dynamics' workspace
@@ -219,32 +254,40 @@ class Plant:
         self._arm = robot.v_arm
         nv = robot.model.nv
         self._nv = nv
-        # One contiguous state S = [q (nv), θm (3), v (nv), θ̇m (3), 1]; q, v and the motor states are views of it.
-        # The trailing 1 lets one matrix product add the terms fixed by the latched command.
-        n = nv + 3
-        self._state = np.zeros(2 * n + 1)
+        # One buffer holds the state, parameters, workspace and plates of the compiled step (_plant_kernels):
+        # S = [q (nv), θm (3), v (nv), θ̇m (3)], with q, v and the motor states views of it.
+        n, k = nv + 3, len(self.terrain.plates)
+        state, params, index, work, plates, size = _kernels.layout(nv, k)
+        self._buffer = np.zeros(size)
+        self._buffer[:2] = nv, k
+        self._state = self._buffer[state:params]
         self.q, self.motor_angle = self._state[:nv], self._state[nv:n]
-        self.v, self.motor_velocity = self._state[n : n + nv], self._state[n + nv : 2 * n]
-        self._positions, self._velocities = self._state[:n], self._state[n : 2 * n]
-        self._forces = np.zeros(n)  # link-side generalised forces, then motor accelerations
-        self._acc = np.zeros(n)
-        self._link_forces, self._motor_forces = self._forces[:nv], self._forces[nv:]
-        self._link_acc, self._motor_acc = self._acc[:nv], self._acc[nv:]
-        self._scratch = np.zeros(n)
+        self.v, self.motor_velocity = self._state[n : n + nv], self._state[n + nv :]
+        self._params = self._buffer[params:index]
+        self._params[:] = _kernel_params(robot)
+        self._buffer[index:work] = self._ix, self._iz, self._iw, self._ib, *self._arm
+        self._tau = self._buffer[work : work + nv]  # the link-side generalised forces handed to aba
+        self._link_acc = self._buffer[work + n : work + n + nv]  # the last step's q̈
+        self._contact = self._buffer[work + 2 * nv + 3 : work + 2 * nv + 3 + _kernels.W_CONTACT]
+        self._buffer[plates:] = self.terrain.plate_array.ravel()
+        self._currents = self._params[_kernels.P_CURRENTS : _kernels.P_CURRENTS + 4]  # arm 1-3, wheel [A]
+        self._arm_current = self._currents[:3]
+        h, acc = float(dt), np.zeros(nv)
+        self._forces = _kernels.entry_point(_kernels.forces, self._buffer, self._wheel_force, h)
+        self._integrate = _kernels.entry_point(_kernels.integrate, self._buffer, acc, h)
+        self._integrate_then_forces = _kernels.entry_point(
+            _kernels.integrate_then_forces, self._buffer, acc, self._wheel_force, h
+        )
+        p = robot.params
         self._radius = p.wheel_radius
-        self._wheel_kt = p.wheel_motor.torque_constant
         self._wheel_limit = p.wheel_motor.current_limit
-        self._bearing_coulomb = p.passive_joint.coulomb
-        self._bearing_vscale = p.passive_joint.velocity_scale
-        c = p.contact
-        self._k_contact, self._c_contact = c.stiffness, c.damping
-        self._mu, self._vslip = c.friction, c.slip_velocity_scale
+        self._k_contact = p.contact.stiffness
+        self._stiffness = np.array([a.stiffness for a in p.arm])
+        self._rotor_inertia = np.array([a.rotor_inertia for a in p.arm])
+        self._arm_kt = np.array([a.torque_constant for a in p.arm])
+        self._arm_limit = np.array([a.current_limit for a in p.arm])
         self._rng = np.random.default_rng(self.sensors.seed)
-        self._build_linear_forces()
         self._last_command: Command | None = None
-        self._arm_current = np.zeros(3)
-        self._wheel_current = 0.0
-        self.contact = _ContactState(0.0, 0.0, 0.0, 0.0)
         self.reset()
 
     # -- state -----------------------------------------------------------------------------------------------
@@ -266,27 +309,37 @@ class Plant:
             q_body_arm: (θ0, θ1, θ2, θ3) [rad]; upright body and the nominal arm pose by default.
             x: axle position along the floor [m].
             v_body_arm: initial (θ̇0..θ̇3) [rad/s], zero by default.
-            forward_speed: initial rolling speed ẋ = R·θ̇w [m/s].
+            forward_speed: initial rolling speed ẋ [m/s]; the wheel turns at ẋ over the loaded rolling radius
+                (:attr:`~wbc_twmm.model.TwmmRobot.rolling_radius`, the contact point's depth below the axle), so
+                it starts without slip.
+
+        Raises:
+            ValueError: an argument that is not finite or has the wrong shape (the message names it).
         """
         robot, p = self.robot, self.robot.params
         if q_body_arm is None:
             q_body_arm = np.array([0.0, *p.nominal_arm_pose])
+        q_body_arm = _finite_vector("q_body_arm", q_body_arm, 4)
+        if v_body_arm is not None:
+            v_body_arm = _finite_vector("v_body_arm", v_body_arm, 4)
+        for name, value in (("x", x), ("forward_speed", forward_speed)):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value)):
+                raise ValueError(f"Plant.reset: {name} must be a finite number, got {value!r}")
         sag = robot.static_sag
         self._state[:] = 0.0
-        self._state[-1] = 1.0
-        self.q[:] = robot.configuration(np.asarray(q_body_arm, dtype=float), x=x, z=self.terrain.height(x) - sag)
+        self.q[:] = robot.configuration(q_body_arm, x=x, z=self.terrain.height(x) - sag)
         self.q[robot.joints["wheel"].idx_q] = x / p.wheel_radius
         if v_body_arm is not None:
             self.v[robot.v_body_arm] = v_body_arm
         self.v[self._ix] = forward_speed
-        self.v[self._iw] = forward_speed / p.wheel_radius
+        self.v[self._iw] = forward_speed / robot.rolling_radius
         gravity = pin.computeGeneralizedGravity(self._model, self._data, self.q)
         self.motor_angle[:] = self.q[robot.q_body_arm[1:]] + gravity[self._arm] / self._stiffness
         self.motor_velocity[:] = self.v[self._arm]
         self.t = 0.0
         self._last_command = None
         self.apply(Command(gravity[self._arm] / self._arm_kt, 0.0))
-        self._contact_force(self.q.tolist(), self.v.tolist())
+        self._update_forces(self.dt)
 
     # -- dynamics --------------------------------------------------------------------------------------------
     def apply(self, command: Command) -> None:
@@ -299,110 +352,72 @@ class Plant:
         if arm.shape != (3,) or not np.all(np.isfinite(arm)) or not math.isfinite(command.wheel_current):
             raise ValueError(f"command currents must be finite, arm shape (3,): got {command!r}")
         np.clip(arm, -self._arm_limit, self._arm_limit, out=self._arm_current)
-        self._wheel_current = min(max(float(command.wheel_current), -self._wheel_limit), self._wheel_limit)
-        wheel_torque = self._wheel_kt * self._wheel_current
-        constant = self._linear[:, -1]  # the column that multiplies the state's trailing 1
-        constant[self._nv :] = self._arm_kt * self._arm_current / self._rotor_inertia
-        constant[self._iw] = wheel_torque
-        constant[self._ib] = -wheel_torque
+        self._currents[3] = min(max(float(command.wheel_current), -self._wheel_limit), self._wheel_limit)
         self._last_command = command
 
     def step(self, command: Command | None = None, dt: float | None = None) -> None:
         """Advance one physics step of ``dt`` (the plant's own step by default), holding ``command``.
 
         Passing the same command object again (zero-order hold) skips re-validating it.
+
+        Raises:
+            ValueError: a ``dt`` that is not a positive number of seconds.
         """
         if command is not None and command is not self._last_command:
             self.apply(command)
-        h = self.dt if dt is None else dt
-        forces = self._forces
-        np.dot(self._linear, self._state, out=forces)
-        state = self._state.tolist()
-        q, v = state, state[self._nv + 3 :]
-        coulomb = self._bearing_coulomb * math.tanh((v[self._iw] - v[self._ib]) / self._bearing_vscale)
-        forces[self._iw] -= coulomb  # the bearing's Coulomb friction: on the wheel, and its reaction on the body
-        forces[self._ib] += coulomb
-        self._contact_force(q, v)
-        np.copyto(self._link_acc, pin.aba(self._model, self._data, self.q, self.v, self._link_forces, self._fext))
-        np.copyto(self._motor_acc, self._motor_forces)
-        np.multiply(self._acc, h, out=self._scratch)
-        self._velocities += self._scratch
-        np.multiply(self._velocities, h, out=self._scratch)
-        self._positions += self._scratch
+        if dt is None:
+            h = self.dt
+        elif isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0.0:
+            h = float(dt)
+        else:
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        buffer = self._buffer
+        self._forces(buffer, self._wheel_force, h)
+        self._integrate(buffer, pin.aba(self._model, self._data, self.q, self.v, self._tau, self._fext), h)
         self.t += h
 
-    def _build_linear_forces(self) -> None:
-        """The generalised forces that are affine in the state, as one matrix: forces = A·[S, 1].
+    def advance(self, command: Command | None, steps: int) -> None:
+        """``steps`` physics steps of the plant's ``dt``, holding ``command``, with less overhead per step.
 
-        Rows 0..nv-1 are link-side generalised forces (arm springs and dampers, the viscous friction between wheel
-        and body: the wheel motor's and the passive joint's); rows nv..nv+2 are the arm motor accelerations
-        (J_m·θ̈m = K_t·i − τs − D·θ̇m).
+        The same arithmetic and the same time as calling :meth:`step` ``steps`` times (e.g. a control period's
+        substeps).
         """
-        p, nv = self.robot.params, self._nv
-        n = nv + 3
-        A = np.zeros((n, 2 * n + 1))  # the last column holds the command's terms, written by apply()
-        for k, (idx, act) in enumerate(zip(self._arm, p.arm, strict=True)):
-            m = nv + k
-            for row, sign, scale in ((idx, 1.0, 1.0), (m, -1.0, 1.0 / act.rotor_inertia)):
-                # row's share of the spring torque τs = K·(θm − q) + c·(θ̇m − q̇)
-                A[row, m] += sign * scale * act.stiffness
-                A[row, idx] -= sign * scale * act.stiffness
-                A[row, n + m] += sign * scale * act.damping
-                A[row, n + idx] -= sign * scale * act.damping
-            A[m, n + m] -= act.viscous_friction / act.rotor_inertia
-        bw, iw, ib = p.wheel_motor.viscous_friction + p.passive_joint.viscous, self._iw, self._ib
-        A[iw, n + iw] -= bw
-        A[iw, n + ib] += bw
-        A[ib, n + iw] += bw
-        A[ib, n + ib] -= bw
-        self._linear = A
-        self._stiffness = np.array([a.stiffness for a in p.arm])
-        self._damping = np.array([a.damping for a in p.arm])
-        self._rotor_inertia = np.array([a.rotor_inertia for a in p.arm])
-        self._arm_kt = np.array([a.torque_constant for a in p.arm])
-        self._arm_limit = np.array([a.current_limit for a in p.arm])
+        if isinstance(steps, bool) or not isinstance(steps, numbers.Integral) or steps < 0:
+            raise ValueError(f"steps must be a non-negative whole number, got {steps!r}")
+        if command is not None and command is not self._last_command:
+            self.apply(command)
+        if steps == 0:
+            return
+        h, t, buffer, wheel_force = self.dt, self.t, self._buffer, self._wheel_force
+        model, data, q, v, tau, fext = self._model, self._data, self.q, self.v, self._tau, self._fext
+        aba, integrate_then_forces = pin.aba, self._integrate_then_forces
+        self._forces(buffer, wheel_force, h)
+        for _ in range(steps - 1):
+            integrate_then_forces(buffer, aba(model, data, q, v, tau, fext), wheel_force, h)
+            t += h
+        self._integrate(buffer, aba(model, data, q, v, tau, fext), h)
+        self.t = t + h
 
-    def _contact_force(self, q: list[float], v: list[float]) -> None:
-        """Terrain force on the wheel, written into the wheel joint's external force (local frame)."""
-        radius, k, c_n, mu, v_s = self._radius, self._k_contact, self._c_contact, self._mu, self._vslip
-        cx, cz = q[self._ix], radius + q[self._iz]
-        vx, vz, omega = v[self._ix], v[self._iz], v[self._iw]
-        fx = fz = moment = slip_weighted = depth_max = 0.0
-        for px, pz, nx, nz, depth in self.terrain.contacts(cx, cz, radius):
-            rx, rz = px - cx, pz - cz  # from the wheel centre to the contact point
-            # velocity of the wheel's material point at the contact: v_centre + ω ŷ × r
-            ux, uz = vx + omega * rz, vz - omega * rx
-            normal = k * depth - c_n * (ux * nx + uz * nz)
-            if normal <= 0.0:
-                continue
-            slip = ux * nz - uz * nx  # along the tangent (n_z, −n_x), +x on a flat floor
-            friction = -mu * normal * math.tanh(slip / v_s)
-            gx, gz = normal * nx + friction * nz, normal * nz - friction * nx
-            fx += gx
-            fz += gz
-            moment += rz * gx - rx * gz  # y component of r × F
-            slip_weighted += slip * normal
-            depth_max = max(depth_max, depth)
-        # The force acts at the wheel joint's origin (the axle), expressed in the wheel's rotating frame.
-        angle = q[self._iw]
-        cos, sin = math.cos(angle), math.sin(angle)
-        force = self._wheel_force
-        force[0] = cos * fx - sin * fz
-        force[2] = sin * fx + cos * fz
-        force[4] = moment
-        self.contact = _ContactState(fx, fz, slip_weighted / fz if fz > 0.0 else 0.0, depth_max)
+    def _update_forces(self, h: float) -> None:
+        """Recompute the forces and the contact summary of the current state (after the state was set)."""
+        self._forces(self._buffer, self._wheel_force, h)
+
+    @property
+    def contact(self) -> _ContactState:
+        """The contact at the start of the last step (or at the last reset/load): force, slip, penetration."""
+        return _ContactState(*self._contact.tolist())
 
     def state_vector(self) -> np.ndarray:
         """The plant's dynamic state: [q, θm, v, θ̇m, latched arm currents, latched wheel current] (a copy)."""
-        return np.concatenate([self._state[:-1], self._arm_current, [self._wheel_current]])
+        return np.concatenate([self._state, self._currents])
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Restore a :meth:`state_vector` (the latched currents are re-applied, so they saturate as usual)."""
-        n = self._state.size - 1
-        self._state[:n] = state[:n]
+        n = self._state.size
+        self._state[:] = state[:n]
         self._last_command = None
         self.apply(Command(np.array(state[n : n + 3]), float(state[n + 3])))
-        self._contact_force(self.q.tolist(), self.v.tolist())
+        self._update_forces(self.dt)
 
     # -- sensors ---------------------------------------------------------------------------------------------
     def measure(self) -> Measurement:
@@ -415,7 +430,7 @@ class Plant:
             body_angle -= self._apparent_vertical(theta0, rate0, s.inclinometer_height)
         body_rate = rate0 + s.body_rate_bias
         arm_currents = self._arm_current.copy()
-        wheel_current = self._wheel_current
+        wheel_current = float(self._currents[3])
         if s.body_angle_noise:
             body_angle += s.body_angle_noise * rng.standard_normal()
         if s.body_rate_noise:
@@ -446,7 +461,7 @@ class Plant:
     @property
     def truth_row_size(self) -> int:
         """Length of a :meth:`write_truth_row` row."""
-        return self._state.size + 8  # the state without its trailing 1, then 3 + 6 entries
+        return self._state.size + 9  # the state, then the 4 currents, 4 contact entries and t
 
     def write_truth_row(self, out: np.ndarray) -> None:
         """Copy the simulator's raw state into ``out`` (shape (truth_row_size,)), cheaply, e.g. once per tick.
@@ -454,11 +469,11 @@ class Plant:
         Layout: [q, θm, v, θ̇m, arm currents (3), wheel current, F_x, F_z, slip, penetration, t]. Turn rows into
         ground-truth quantities with :meth:`truth_from_rows`.
         """
-        n = self._state.size - 1
-        out[:n] = self._state[:n]
-        out[n : n + 3] = self._arm_current
-        c = self.contact
-        out[n + 3 :] = (self._wheel_current, c.force_x, c.force_z, c.slip, c.penetration, self.t)
+        n = self._state.size
+        out[:n] = self._state
+        out[n : n + 4] = self._currents
+        out[n + 4 : n + 8] = self._contact
+        out[n + 8] = self.t
 
     def truth_from_rows(self, rows: np.ndarray) -> dict[str, np.ndarray]:
         """Ground truth of :meth:`write_truth_row` rows, each field of :class:`GroundTruth` as an array over rows.
@@ -476,7 +491,8 @@ class Plant:
         v, motor_velocities = rows[:, n : n + nv], rows[:, n + nv : 2 * n]
         extra = rows[:, 2 * n :]
         q_body_arm, arm = q[:, robot.q_body_arm], self._arm
-        spring = self._stiffness * (motor_angles - q[:, arm]) + self._damping * (motor_velocities - v[:, arm])
+        spring = np.empty((len(rows), 3))
+        _kernels.spring_torques(np.ascontiguousarray(rows[:, : 2 * n]), self._buffer, spring)
         model, data, body = self._model, self._truth_data, robot.body_id
         rotation, subtree_com = data.oMi[body].rotation, data.com[body]  # views into data, refreshed by each call
         cog, bias = np.empty((len(rows), 3)), np.empty((len(rows), 3))
@@ -536,3 +552,48 @@ def _quantise(values: np.ndarray | float, resolution: float) -> np.ndarray:
     if resolution == 0.0:
         return np.array(values, dtype=float)
     return np.round(values / resolution) * resolution
+
+
+def _finite_vector(name: str, values: object, size: int) -> np.ndarray:
+    """``values`` as a float array of ``size`` finite entries, or a one-line ValueError naming ``name``."""
+    try:
+        array = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"Plant.reset: {name} must be {size} finite numbers, got {values!r}") from None
+    if array.shape != (size,) or not np.all(np.isfinite(array)):
+        raise ValueError(f"Plant.reset: {name} must be {size} finite numbers, got {values!r}")
+    return array
+
+
+def _kernel_params(robot: TwmmRobot) -> np.ndarray:
+    """The plant's parameters in the layout of :mod:`wbc_twmm._plant_kernels` (latched currents zero).
+
+    The friction bounds come from Pinocchio's inertias of the wheel and body links (module docstring): the rim's
+    effective mass m_rim = 1/(1/m_w + R²/I_w) and the bearing's relative inertia I_rel = 1/(1/I_w + 1/I_b), with
+    I_b = I_b,c + |c_b|²·m_w·m_b/(m_w + m_b) the least inertia the body can show about the axle.
+    """
+    p, model, k = robot.params, robot.model, _kernels
+    wheel, body = (model.inertias[robot.joints[name].joint_id] for name in ("wheel", "body"))
+    wheel_mass = wheel.mass
+    wheel_inertia = wheel.inertia[1, 1] + wheel_mass * (wheel.lever[0] ** 2 + wheel.lever[2] ** 2)  # about the axle
+    lever = body.lever[0] ** 2 + body.lever[2] ** 2
+    body_inertia = body.inertia[1, 1] + lever * wheel_mass * body.mass / (wheel_mass + body.mass)
+    params = np.zeros(k.P_SIZE)
+    c, b = p.contact, p.passive_joint
+    params[k.P_RADIUS] = p.wheel_radius
+    params[k.P_STIFFNESS], params[k.P_DAMPING] = c.stiffness, c.damping
+    params[k.P_FRICTION], params[k.P_SLIP_SCALE] = c.friction, c.slip_velocity_scale
+    params[k.P_RIM_MASS] = 1.0 / (1.0 / wheel_mass + p.wheel_radius**2 / wheel_inertia)
+    params[k.P_BEARING_COULOMB], params[k.P_BEARING_SCALE] = b.coulomb, b.velocity_scale
+    params[k.P_BEARING_VISCOUS] = p.wheel_motor.viscous_friction + b.viscous
+    params[k.P_BEARING_INERTIA] = 1.0 / (1.0 / wheel_inertia + 1.0 / body_inertia) if body_inertia > 0.0 else 0.0
+    params[k.P_WHEEL_KT] = p.wheel_motor.torque_constant
+    for offset, values in (
+        (k.P_ARM_STIFFNESS, [a.stiffness for a in p.arm]),
+        (k.P_ARM_DAMPING, [a.damping for a in p.arm]),
+        (k.P_ROTOR_INERTIA, [a.rotor_inertia for a in p.arm]),
+        (k.P_MOTOR_VISCOUS, [a.viscous_friction for a in p.arm]),
+        (k.P_ARM_KT, [a.torque_constant for a in p.arm]),
+    ):
+        params[offset : offset + 3] = values
+    return params

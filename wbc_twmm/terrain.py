@@ -8,13 +8,15 @@ is hit as a corner rather than stepped over.
 
 from __future__ import annotations
 
-import bisect
 import math
+import numbers
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+from ._plant_kernels import terrain_features
 
 
 @dataclass(frozen=True)
@@ -28,6 +30,8 @@ class Plate:
     def __post_init__(self) -> None:
         for name in ("x_start", "length", "thickness"):
             value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise TypeError(f"Plate.{name} must be a number [m], got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"Plate.{name} must be finite, got {value!r}")
         if self.length <= 0.0:
@@ -58,17 +62,19 @@ class Terrain:
         plates: (x_start, length, thickness) triples or :class:`Plate` objects [m].
 
     Raises:
+        TypeError: ``plates`` is not an iterable of triples of numbers or plates.
         ValueError: a non-positive length or thickness, or two plates that overlap or touch.
     """
 
     def __init__(self, plates: Iterable[Plate | Sequence[float]] = ()) -> None:
-        parsed = sorted((p if isinstance(p, Plate) else Plate(*p) for p in plates), key=lambda p: p.x_start)
+        parsed = sorted(_parse_plates(plates), key=lambda p: p.x_start)
         for a, b in zip(parsed, parsed[1:], strict=False):
             if b.x_start <= a.x_end:
                 raise ValueError(f"plates overlap or touch: {a} and {b}")
         self.plates: tuple[Plate, ...] = tuple(parsed)
-        self._starts = [p.x_start for p in parsed]
-        self._spans = [(p.x_start, p.x_end, p.thickness) for p in parsed]
+        self.plate_array = np.array([(p.x_start, p.x_end, p.thickness) for p in parsed], dtype=float).reshape(-1, 3)
+        """The plates as rows (x_start, x_end, thickness) [m], sorted: the layout the contact kernel walks."""
+        self.plate_array.flags.writeable = False
 
     def height(self, x: float) -> float:
         """Surface height at ``x`` [m] (the plate top on a plate, 0 elsewhere; an edge counts as on)."""
@@ -87,40 +93,38 @@ class Terrain:
         The surface is the polyline floor - left face - top - right face - floor for each plate. A feature counts
         only where the circle's centre lies in its Voronoi region (a segment's interior strip or a convex
         corner's wedge), so a corner and its adjacent segment never both push. The concave corners at a plate's
-        foot need no feature of their own: a circle there touches the floor and the face.
+        foot need no feature of their own: a circle there touches the floor and the face. The search is the
+        compiled :func:`wbc_twmm._plant_kernels.terrain_features`, the one the plant's step runs.
 
         Args:
             cx: circle centre x [m].
             cz: circle centre z [m].
             radius: circle radius [m].
         """
-        found: list[ContactPoint] = []
-        spans = self._spans
-        first = max(bisect.bisect_left(self._starts, cx - radius) - 1, 0)
-        last = bisect.bisect_right(self._starts, cx + radius)
-        on_plate = False
-        for a, b, h in spans[first:last]:
-            if a < cx < b:  # above the plate top
-                on_plate = True
-                if h < cz < h + radius:
-                    found.append(ContactPoint(cx, h, 0.0, 1.0, radius - (cz - h)))
-            elif cx <= a and cx > a - radius:  # left of the plate: its left face or top-left corner
-                if cz >= h:
-                    dist = math.hypot(a - cx, cz - h)
-                    if 0.0 < dist < radius:
-                        found.append(ContactPoint(a, h, (cx - a) / dist, (cz - h) / dist, radius - dist))
-                elif cz > 0.0:
-                    found.append(ContactPoint(a, cz, -1.0, 0.0, radius - (a - cx)))
-            elif cx >= b and cx < b + radius:  # right of the plate: its right face or top-right corner
-                if cz >= h:
-                    dist = math.hypot(cx - b, cz - h)
-                    if 0.0 < dist < radius:
-                        found.append(ContactPoint(b, h, (cx - b) / dist, (cz - h) / dist, radius - dist))
-                elif cz > 0.0:
-                    found.append(ContactPoint(b, cz, 1.0, 0.0, radius - (cx - b)))
-        if not on_plate and 0.0 < cz < radius:
-            found.append(ContactPoint(cx, 0.0, 0.0, 1.0, radius - cz))
-        return found
+        rows = np.empty((len(self.plates) + 1, 5))
+        count = terrain_features(self.plate_array, float(cx), float(cz), float(radius), rows)
+        return [ContactPoint(*row) for row in rows[:count].tolist()]
+
+
+def _parse_plates(plates: object) -> list[Plate]:
+    """``plates`` as :class:`Plate` objects, or a one-line TypeError/ValueError naming ``plates``."""
+    if isinstance(plates, str | bytes) or not isinstance(plates, Iterable):
+        raise TypeError(f"plates must be an iterable of (x_start, length, thickness) triples, got {plates!r}")
+    parsed = []
+    for i, entry in enumerate(plates):
+        if isinstance(entry, Plate):
+            parsed.append(entry)
+            continue
+        if isinstance(entry, str | bytes) or not isinstance(entry, Iterable):
+            raise TypeError(f"plates[{i}] must be an (x_start, length, thickness) triple, got {entry!r}")
+        values = tuple(entry)
+        if len(values) != 3:
+            raise ValueError(f"plates[{i}] must be an (x_start, length, thickness) triple, got {entry!r}")
+        try:
+            parsed.append(Plate(*values))
+        except (TypeError, ValueError) as err:
+            raise type(err)(f"plates[{i}]: {err}") from None
+    return parsed
 
 
 def flat_floor() -> Terrain:

@@ -1,0 +1,322 @@
+"""Compiled arithmetic of the plant: terrain contact search, contact and joint forces, semi-implicit Euler update.
+
+Plain arithmetic on small flat arrays, compiled with numba (``cache=True``: a new process loads the machine code
+from ``__pycache__`` instead of compiling it). Pinocchio's ``aba`` stays the source of the dynamics; a physics
+step of :class:`~wbc_twmm.plant.Plant` is ``forces`` (this module) -> ``pin.aba`` -> ``integrate`` (this module).
+The physics is documented in :mod:`wbc_twmm.plant` and :mod:`wbc_twmm.terrain`; this module is its only
+implementation.
+
+Every array the step needs lives in one float64 buffer, so that a kernel call passes one array (numba's call
+overhead grows with the number of arguments); the plant's ``q``, ``v`` and motor states are views of it. Layout,
+with n = nv + 3 and k plates (``layout`` gives the offsets):
+
+- header: nv, k;
+- state S = [q (nv), θm (3), v (nv), θ̇m (3)]: configuration, arm motor angles, their rates;
+- params: see the ``P_*`` offsets below; the latched currents sit at its end (written by ``Plant.apply``);
+- index = [ix, iz, iw, ib, a1, a2, a3]: velocity indices of base_x, base_z, wheel, body, arm1..3 (as floats);
+- work = [τ (nv) | θ̈m (3) | q̈ (nv) | F_x, F_z, slip, depth | features (k + 1, 6)]: the link-side generalised
+  forces handed to ``aba``, the motor accelerations, the last link accelerations, the contact summary and a
+  scratch table of contact features (x, z, n_x, n_z, depth, normal force) per row;
+- plates (k, 3): x_start, x_end, thickness of each plate [m], sorted by x_start, non-overlapping.
+
+``wheel_force`` is the 6-vector of the wheel joint's external force (Pinocchio's ``Force.vector``, local frame),
+written in place.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit, typeof
+
+P_RADIUS = 0
+P_STIFFNESS = 1  # contact normal stiffness k [N/m]
+P_DAMPING = 2  # contact normal damping c [N·s/m]
+P_FRICTION = 3  # μ
+P_SLIP_SCALE = 4  # v_s [m/s]
+P_RIM_MASS = 5  # lower bound of the contact point's tangential effective mass [kg]
+P_BEARING_COULOMB = 6  # F_c [N·m]
+P_BEARING_SCALE = 7  # v_0 [rad/s]
+P_BEARING_VISCOUS = 8  # D_w + D_0 [N·m·s/rad]
+P_BEARING_INERTIA = 9  # lower bound of the relative wheel-body effective inertia [kg·m²]
+P_WHEEL_KT = 10  # wheel motor torque constant [N·m/A]
+P_ARM_STIFFNESS = 11  # K_k, 3 entries [N·m/rad]
+P_ARM_DAMPING = 14  # c_k, 3 entries [N·m·s/rad]
+P_ROTOR_INERTIA = 17  # J_m,k, 3 entries [kg·m²]
+P_MOTOR_VISCOUS = 20  # D_k, 3 entries [N·m·s/rad]
+P_ARM_KT = 23  # K_t,k, 3 entries [N·m/A]
+P_CURRENTS = 26  # latched (saturated) currents: arm 1-3, then wheel [A]
+P_SIZE = 30
+
+W_CONTACT = 4  # entries of the contact summary in work
+FEATURE = 6  # entries per contact feature row: x, z, n_x, n_z, depth, normal force
+
+
+HEADER = 2
+INDEX = 7
+
+
+def entry_point(kernel: Callable, *examples: object) -> Callable:
+    """The compiled ``kernel`` for the types of ``examples``, called without numba's per-call type dispatch.
+
+    A dispatcher works out the argument types on every call (≈ 0.1-0.2 µs per array); the entry point of the
+    compiled overload (``Dispatcher.compile``, loaded from the disk cache when there) takes arguments of exactly
+    these types and skips that. Callers pass the arrays they built the entry point with.
+    """
+    return kernel.compile(tuple(typeof(example) for example in examples))
+
+
+@njit(cache=True)
+def layout(nv: int, plates: int) -> tuple[int, int, int, int, int, int]:
+    """Offsets of state, params, index, work and plates in the buffer, and the buffer's length."""
+    state = HEADER
+    params = state + 2 * (nv + 3)
+    index = params + P_SIZE
+    work = index + INDEX
+    plate = work + 2 * nv + 3 + W_CONTACT + FEATURE * (plates + 1)
+    return state, params, index, work, plate, plate + 3 * plates
+
+
+@njit(cache=True)
+def _views(buffer: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The buffer's state, params, index, work and plates (k, 3)."""
+    nv, plates = int(buffer[0]), int(buffer[1])
+    state, params, index, work, plate, end = layout(nv, plates)
+    return (
+        buffer[state:params],
+        buffer[params:index],
+        buffer[index:work],
+        buffer[work:plate],
+        buffer[plate:end].reshape((plates, 3)),
+    )
+
+
+@njit(cache=True)
+def _first_start_above(plates: np.ndarray, x: float, strict: bool) -> int:
+    """Binary search: the first plate whose start is >= x (``strict``: > x), as ``bisect_left``/``_right``."""
+    low, high = 0, plates.shape[0]
+    while low < high:
+        mid = (low + high) // 2
+        start = plates[mid, 0]
+        if start < x or (strict and start == x):
+            low = mid + 1
+        else:
+            high = mid
+    return low
+
+
+@njit(cache=True)
+def terrain_features(plates: np.ndarray, cx: float, cz: float, radius: float, out: np.ndarray) -> int:
+    """Every terrain feature a circle penetrates, written as rows (x, z, n_x, n_z, depth) of ``out``; their count.
+
+    The surface and the Voronoi rule are :meth:`wbc_twmm.terrain.Terrain.contacts`'s: the floor z = 0 and, per
+    plate, left face, top and right face; a plate's top corners are convex features of their own; a feature
+    counts only where the centre lies in its region, so a corner and its segment never both push. ``out`` needs
+    ``plates + 1`` rows of at least 5 columns.
+    """
+    count = 0
+    first = max(_first_start_above(plates, cx - radius, False) - 1, 0)
+    last = _first_start_above(plates, cx + radius, True)
+    on_plate = False
+    for i in range(first, last):
+        a, b, h = plates[i, 0], plates[i, 1], plates[i, 2]
+        if a < cx < b:  # above the plate top
+            on_plate = True
+            if h < cz < h + radius:
+                out[count, 0], out[count, 1], out[count, 2], out[count, 3] = cx, h, 0.0, 1.0
+                out[count, 4] = radius - (cz - h)
+                count += 1
+        elif cx <= a and cx > a - radius:  # left of the plate: its left face or top-left corner
+            if cz >= h:
+                dist = math.hypot(a - cx, cz - h)
+                if 0.0 < dist < radius:
+                    out[count, 0], out[count, 1], out[count, 2], out[count, 3] = a, h, (cx - a) / dist, (cz - h) / dist
+                    out[count, 4] = radius - dist
+                    count += 1
+            elif cz > 0.0:
+                out[count, 0], out[count, 1], out[count, 2], out[count, 3] = a, cz, -1.0, 0.0
+                out[count, 4] = radius - (a - cx)
+                count += 1
+        elif cx >= b and cx < b + radius:  # right of the plate: its right face or top-right corner
+            if cz >= h:
+                dist = math.hypot(cx - b, cz - h)
+                if 0.0 < dist < radius:
+                    out[count, 0], out[count, 1], out[count, 2], out[count, 3] = b, h, (cx - b) / dist, (cz - h) / dist
+                    out[count, 4] = radius - dist
+                    count += 1
+            elif cz > 0.0:
+                out[count, 0], out[count, 1], out[count, 2], out[count, 3] = b, cz, 1.0, 0.0
+                out[count, 4] = radius - (cx - b)
+                count += 1
+    if not on_plate and 0.0 < cz < radius:
+        out[count, 0], out[count, 1], out[count, 2], out[count, 3] = cx, 0.0, 0.0, 1.0
+        out[count, 4] = radius - cz
+        count += 1
+    return count
+
+
+@njit(cache=True)
+def _bounded_friction(scale: float, rate: float, rate_scale: float, bound: float) -> float:
+    """Regularised Coulomb friction −scale·tanh(rate/rate_scale), its magnitude capped at bound·|rate|.
+
+    ``bound`` [force per unit rate] is the largest secant slope that one explicit step can take without the
+    friction alone carrying the rate past zero (:mod:`wbc_twmm.plant` derives it).
+    """
+    force = -scale * math.tanh(rate / rate_scale)
+    cap = bound * abs(rate)
+    if abs(force) > cap:
+        force = -math.copysign(cap, rate)
+    return force
+
+
+@njit(cache=True)
+def _contact(
+    state: np.ndarray,
+    params: np.ndarray,
+    index: np.ndarray,
+    plates: np.ndarray,
+    work: np.ndarray,
+    wheel_force: np.ndarray,
+    h: float,
+) -> None:
+    """Terrain force on the wheel into ``wheel_force`` (wheel frame, at the axle) and the work's contact summary."""
+    nv = (state.shape[0] - 6) // 2
+    ix, iz, iw = int(index[0]), int(index[1]), int(index[2])
+    q, v = state[: nv + 3], state[nv + 3 :]
+    radius, k, c_n = params[P_RADIUS], params[P_STIFFNESS], params[P_DAMPING]
+    mu, v_s = params[P_FRICTION], params[P_SLIP_SCALE]
+    cx, cz = q[ix], radius + q[iz]
+    vx, vz, omega = v[ix], v[iz], v[iw]
+    summary = 2 * nv + 3
+    features = work[summary + W_CONTACT :].reshape((-1, FEATURE))
+    count = terrain_features(plates, cx, cz, radius, features)
+    pushing = 0
+    for j in range(count):  # first pass: normal forces, F_n = k·δ + c·δ̇ (kept where positive)
+        rx, rz = features[j, 0] - cx, features[j, 1] - cz  # from the wheel centre to the contact point
+        nx, nz = features[j, 2], features[j, 3]
+        normal = k * features[j, 4] - c_n * ((vx + omega * rz) * nx + (vz - omega * rx) * nz)
+        features[j, 5] = normal
+        if normal > 0.0:
+            pushing += 1
+    # the friction bound shared by the pushing contacts (plant.py: friction cannot overshoot zero slip)
+    bound = params[P_RIM_MASS] / (max(pushing, 1) * h)
+    fx = fz = moment = slip_weighted = depth_max = 0.0
+    for j in range(count):
+        normal = features[j, 5]
+        if normal <= 0.0:
+            continue
+        px, pz, nx, nz = features[j, 0], features[j, 1], features[j, 2], features[j, 3]
+        rx, rz = px - cx, pz - cz
+        # velocity of the wheel's material point at the contact: v_centre + ω ŷ × r
+        ux, uz = vx + omega * rz, vz - omega * rx
+        slip = ux * nz - uz * nx  # along the tangent (n_z, −n_x), +x on a flat floor
+        friction = _bounded_friction(mu * normal, slip, v_s, bound)
+        gx, gz = normal * nx + friction * nz, normal * nz - friction * nx
+        fx += gx
+        fz += gz
+        moment += rz * gx - rx * gz  # y component of r × F
+        slip_weighted += slip * normal
+        depth_max = max(depth_max, features[j, 4])
+    # The force acts at the wheel joint's origin (the axle), expressed in the wheel's rotating frame.
+    angle = q[iw]
+    cos, sin = math.cos(angle), math.sin(angle)
+    wheel_force[0] = cos * fx - sin * fz
+    wheel_force[2] = sin * fx + cos * fz
+    wheel_force[4] = moment
+    work[summary] = fx
+    work[summary + 1] = fz
+    work[summary + 2] = slip_weighted / fz if fz > 0.0 else 0.0
+    work[summary + 3] = depth_max
+
+
+@njit(cache=True)
+def _spring_torque(params: np.ndarray, joint: int, stretch: float, stretch_rate: float) -> float:
+    """τs = K·(θm − q) + c·(θ̇m − q̇) of arm joint ``joint`` (0-2) [N·m], from the stretch and its rate."""
+    return params[P_ARM_STIFFNESS + joint] * stretch + params[P_ARM_DAMPING + joint] * stretch_rate
+
+
+@njit(cache=True)
+def spring_torques(states: np.ndarray, buffer: np.ndarray, out: np.ndarray) -> None:
+    """τs of the three arm joints for each row of ``states`` (rows of S, shape (N, 2·nv + 6)) into out (N, 3)."""
+    _, params, index, _, _ = _views(buffer)
+    nv = (states.shape[1] - 6) // 2
+    n = nv + 3
+    for r in range(states.shape[0]):
+        for m in range(3):
+            a = int(index[4 + m])
+            stretch = states[r, nv + m] - states[r, a]
+            out[r, m] = _spring_torque(params, m, stretch, states[r, n + nv + m] - states[r, n + a])
+
+
+@njit(cache=True)
+def _forces(
+    state: np.ndarray,
+    params: np.ndarray,
+    index: np.ndarray,
+    plates: np.ndarray,
+    work: np.ndarray,
+    wheel_force: np.ndarray,
+    h: float,
+) -> None:
+    nv = (state.shape[0] - 6) // 2
+    iw, ib = int(index[2]), int(index[3])
+    q, v = state[: nv + 3], state[nv + 3 :]
+    for i in range(nv):
+        work[i] = 0.0
+    for m in range(3):
+        a = int(index[4 + m])
+        spring = _spring_torque(params, m, q[nv + m] - q[a], v[nv + m] - v[a])
+        work[a] = spring
+        drive = params[P_ARM_KT + m] * params[P_CURRENTS + m] - spring - params[P_MOTOR_VISCOUS + m] * v[nv + m]
+        work[nv + m] = drive / params[P_ROTOR_INERTIA + m]
+    relative = v[iw] - v[ib]
+    coulomb = -_bounded_friction(
+        params[P_BEARING_COULOMB], relative, params[P_BEARING_SCALE], params[P_BEARING_INERTIA] / h
+    )
+    bearing = params[P_BEARING_VISCOUS] * relative + coulomb
+    wheel_torque = params[P_WHEEL_KT] * params[P_CURRENTS + 3]
+    work[iw] = wheel_torque - bearing
+    work[ib] = -wheel_torque + bearing
+    _contact(state, params, index, plates, work, wheel_force, h)
+
+
+@njit(cache=True)
+def forces(buffer: np.ndarray, wheel_force: np.ndarray, h: float) -> None:
+    """Everything before ``aba``: link-side generalised forces τ, motor accelerations θ̈m, the contact force.
+
+    τ_k = τs,k = K_k·(θm,k − q_k) + c_k·(θ̇m,k − q̇_k) on arm joint k; τ_w − τf on the wheel and −τ_w + τf on
+    the body, τ_w = K_t,w·i_w, τf = (D_w + D_0)·(θ̇w − θ̇0) + F_c·tanh((θ̇w − θ̇0)/v_0) (the tanh term bounded as
+    the contact friction is); J_m,k·θ̈m,k = K_t,k·i_k − τs,k − D_k·θ̇m,k.
+    """
+    state, params, index, work, plates = _views(buffer)
+    _forces(state, params, index, plates, work, wheel_force, h)
+
+
+@njit(cache=True)
+def _integrate(state: np.ndarray, link_acc: np.ndarray, work: np.ndarray, h: float) -> None:
+    nv = link_acc.shape[0]
+    n = nv + 3
+    for i in range(nv):
+        work[n + i] = link_acc[i]
+        state[n + i] += h * link_acc[i]
+    for m in range(3):
+        state[n + nv + m] += h * work[nv + m]
+    for i in range(n):
+        state[i] += h * state[n + i]
+
+
+@njit(cache=True)
+def integrate(buffer: np.ndarray, link_acc: np.ndarray, h: float) -> None:
+    """Semi-implicit Euler over h: v += h·a, then q += h·v (new v); ``link_acc`` (aba's q̈) is kept in work."""
+    state, _, _, work, _ = _views(buffer)
+    _integrate(state, link_acc, work, h)
+
+
+@njit(cache=True)
+def integrate_then_forces(buffer: np.ndarray, link_acc: np.ndarray, wheel_force: np.ndarray, h: float) -> None:
+    """:func:`integrate` this step, then :func:`forces` of the next one, in one call."""
+    state, params, index, work, plates = _views(buffer)
+    _integrate(state, link_acc, work, h)
+    _forces(state, params, index, plates, work, wheel_force, h)
