@@ -127,8 +127,8 @@ class ContactParams:
     F_t = -μ·F_n·tanh(v_slip / v_s) (regularised Coulomb friction).
 
     The stiffness gives ~1.2 mm static deflection under the 23.9 kg robot (a hard rubber tyre); v_s = 1 cm/s
-    keeps the friction's effective damping explicit-stable at a 0.1 ms step while the slip needed for the
-    traction force stays below 1% of the speed (``tests/test_plant.py``).
+    keeps the slip needed for the traction force below 1% of the speed (``tests/test_plant.py``); the plant
+    bounds the friction within a step so that it cannot overshoot zero slip at any load (:mod:`wbc_twmm.plant`).
     """
 
     stiffness: float = 2.0e5
