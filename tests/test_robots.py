@@ -64,6 +64,12 @@ def test_every_listed_robot_loads_and_files_are_named_after_the_folder():
         assert robot.q0.shape == (robot.model.nq,)
 
 
+def test_file_names_take_the_root_of_their_robot():
+    """A URDF known by its file name gets the root of the named robots of its folder (or of its SRDF)."""
+    assert load_example_robot("romeo_small").free_flyer and load_example_robot("talos_reduced_box").free_flyer
+    assert not load_example_robot("ur10_robot").free_flyer and not load_example_robot("talos_left_arm").free_flyer
+
+
 def test_unknown_name_lists_the_known_ones():
     with pytest.raises(ValueError, match=r"name: unknown robot 'hal9000'; example-robot-data has: .*talos") as err:
         load_example_robot("hal9000")

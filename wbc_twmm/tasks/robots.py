@@ -69,6 +69,9 @@ ROBOTS: dict[str, RobotSpec] = {
     "b1": RobotSpec("b1_description/urdf/b1.urdf", "b1_description/srdf/b1.srdf", True),
     # bipeds and humanoids
     "talos": RobotSpec("talos_data/robots/talos_reduced.urdf", "talos_data/srdf/talos.srdf", True, "half_sitting"),
+    "talos_arm": RobotSpec(
+        "talos_data/robots/talos_left_arm.urdf", "talos_data/srdf/talos.srdf", False, "half_sitting"
+    ),
     "talos_full": RobotSpec("talos_data/robots/talos_full_v2.urdf", "talos_data/srdf/talos.srdf", True, "half_sitting"),
     "romeo": RobotSpec("romeo_description/urdf/romeo.urdf", "romeo_description/srdf/romeo.srdf", True, "half_sitting"),
     "icub": RobotSpec("icub_description/robots/icub_reduced.urdf", "icub_description/srdf/icub.srdf", True),
@@ -110,13 +113,17 @@ def _robots_dir() -> Path:
 
 
 def _discovered(robots: Path) -> dict[str, RobotSpec]:
-    """A spec for every URDF of the robots folder, named after its file; a floating root read from an SRDF.
+    """A spec for every URDF of the robots folder, named after its file.
 
     The SRDF is the one of the same name in the robot's ``srdf`` folder, else the folder's only SRDF. The root is
-    a free flyer when that SRDF declares a floating virtual joint or a 7-valued ``root_joint`` state.
+    a free flyer as for the robots of :data:`ROBOTS` in the same folder when they all agree (e.g. ``romeo_small``
+    like ``romeo``), else when that SRDF declares a floating virtual joint or a 7-valued ``root_joint`` state.
     """
     found: dict[str, RobotSpec] = {}
     by_file = {spec.urdf: spec for spec in ROBOTS.values()}
+    roots: dict[str, set[bool]] = {}
+    for spec in ROBOTS.values():
+        roots.setdefault(spec.urdf.split("/")[0], set()).add(spec.free_flyer)
     for urdf in sorted(robots.glob("*/*/*.urdf")):
         if str(urdf.relative_to(robots)) in by_file:  # a file of ROBOTS under its file name: the same spec
             found.setdefault(urdf.stem, by_file[str(urdf.relative_to(robots))])
@@ -125,7 +132,11 @@ def _discovered(robots: Path) -> dict[str, RobotSpec]:
         srdfs = sorted((folder / "srdf").glob("*.srdf"))
         same = [s for s in srdfs if s.stem == urdf.stem]
         srdf = same[0] if same else (srdfs[0] if len(srdfs) == 1 else None)
-        floating = srdf is not None and bool(_FLOATING_SRDF.search(srdf.read_text(errors="replace")))
+        same_folder = roots.get(folder.name, set())
+        if len(same_folder) == 1:
+            floating = next(iter(same_folder))
+        else:
+            floating = srdf is not None and bool(_FLOATING_SRDF.search(srdf.read_text(errors="replace")))
         found.setdefault(
             urdf.stem,
             RobotSpec(
