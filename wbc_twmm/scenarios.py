@@ -118,6 +118,9 @@ def metrics(log: RunLog) -> dict[str, float | str]:
     - ``wheel_rms``: RMS of x_wheel − x_wheel_cmd [m]; ``distance``: final axle position [m];
     - ``arrival_time``: first time the axle is within 2 cm of its final command, and stays [s] (NaN if never);
     - ``max_tilt``: largest |θ0| [rad]; ``rtob_error``: RMS of τ̂reac − τreac over its range, worst joint;
+    - ``arm_vibration_x``, ``arm_vibration_z``: the arm-vibration part of the COG error, the COG (eq 3-4, the
+      plant's model from ``plant_params``) of the link-side angles (θ0, q_link) minus that of the motor-side angles
+      (θ0, q_motor), high-pass filtered at 1 Hz like ``vibration_*``, RMS [m];
     - ``status``.
     """
     a = log.arrays
@@ -135,6 +138,17 @@ def metrics(log: RunLog) -> dict[str, float | str]:
     reaction, estimate = a["tau_reac_true"], a["tau_reac_est"]
     span = np.maximum(reaction.max(0) - reaction.min(0), 1e-12) if t.size else np.ones(3)
     rtob = np.sqrt(((estimate - reaction) ** 2).mean(0)) / span if t.size else np.full(3, np.nan)
+    p = log.metadata.get("plant_params") or {}
+    geometry = ("wheel_mass", "wheel_radius", "wheel_inertia", "masses", "lengths", "nominal_arm_pose", "gravity")
+    shape = {k: tuple(v) if isinstance(v, list) else v for k, v in p.items() if k in geometry}
+    robot = load_robot(RobotParams(**shape))
+    deflection = np.array(
+        [
+            robot.cog(np.array([th, *link])) - robot.cog(np.array([th, *motor]))
+            for th, link, motor in zip(a["theta_body"], a["q_link"], a["q_motor"], strict=True)
+        ]
+    ).reshape(-1, 2)
+    arm_vibration = high_pass(deflection, rate) if t.size > 12 else deflection
     return {
         "status": log.status,
         "cog_x_rms": float(np.sqrt(np.mean(error[:, 0] ** 2))),
@@ -148,4 +162,6 @@ def metrics(log: RunLog) -> dict[str, float | str]:
         "arrival_time": arrival,
         "max_tilt": float(np.max(np.abs(a["theta_body"]))),
         "rtob_error": float(np.max(rtob)),
+        "arm_vibration_x": float(np.sqrt(np.mean(arm_vibration[:, 0] ** 2))),
+        "arm_vibration_z": float(np.sqrt(np.mean(arm_vibration[:, 1] ** 2))),
     }

@@ -1,0 +1,222 @@
+"""wbc_twmm.sweep: studies, the same table on every executor, resuming, lost workers, failing cases, reports."""
+
+import json
+import multiprocessing
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from wbc_twmm.logs import RunLog
+from wbc_twmm.model import load_robot
+from wbc_twmm.params import longer
+from wbc_twmm.scenarios import metrics
+from wbc_twmm.sweep import SerialExecutor, Store, StudyError, case_key, load_study, run_sweep, study_from_dict
+from wbc_twmm.sweep.case import plant_params, run_case
+from wbc_twmm.sweep.cli import register
+from wbc_twmm.sweep.report import bootstrap_ci, pairs, summarise, write_report
+
+TINY = {
+    "name": "tiny",
+    "fixed": {"duration": 0.4, "floor.kind": "random"},
+    "grid": {"rrc": [True, False], "floor.seed": [0, 1]},
+    "random": {"push.rate": {"low": 0.2, "high": 0.6}},
+    "samples": 1,
+    "seed": 3,
+}
+"""Four cases of 0.4 s: two floors x RRC on/off, one drawn push."""
+
+
+def _table(result):
+    return {row["key"]: (row["status"], json.dumps(row["metrics"], sort_keys=True)) for row in result.rows}
+
+
+@pytest.fixture(scope="module")
+def serial_table(tmp_path_factory):
+    result = run_sweep(study_from_dict(TINY), SerialExecutor(), tmp_path_factory.mktemp("s") / "s.sqlite")
+    assert len(result.rows) == 4 and all(r["status"] == "completed" for r in result.rows)
+    return _table(result)
+
+
+def test_study_expands_to_a_grid_crossed_with_the_draws():
+    study = study_from_dict(TINY)
+    cases = study.cases()
+    assert len(cases) == 4 and len({case_key(c) for c in cases}) == 4
+    assert len({c["push.rate"] for c in cases}) == 1 and 0.2 <= cases[0]["push.rate"] <= 0.6
+    assert {(c["rrc"], c["floor.seed"]) for c in cases} == {(True, 0), (True, 1), (False, 0), (False, 1)}
+    assert study_from_dict(TINY).cases() == cases  # seeded
+    assert case_key(dict(reversed(list(cases[0].items())))) == case_key(cases[0])  # canonical JSON
+    grid = study_from_dict({"name": "g", "grid": {"floor.seed": {"start": 2, "stop": 5}, "plant.mass_scale": [1, 2]}})
+    assert [(c["floor.seed"], c["plant.mass_scale"]) for c in grid.cases()][:2] == [(2, 1.0), (2, 2.0)]
+
+
+def test_variants_set_the_plant_and_the_controller_keeps_the_nominal_model():
+    study = study_from_dict(
+        {
+            "name": "v",
+            "grid": {"variant": ["nominal", "longer", "soft"]},
+            "variants": {
+                "nominal": {},
+                "longer": {"plant.preset": "longer"},
+                "soft": {"plant.arm_stiffness_scale": 0.8},
+            },
+        }
+    )
+    cases = {c["variant"]: c for c in study.cases()}
+    assert plant_params(cases["longer"]).lengths == longer().lengths
+    soft = plant_params(cases["soft"])
+    assert soft.arm[0].stiffness == pytest.approx(0.8 * plant_params(cases["nominal"]).arm[0].stiffness)
+    assert study.group_by == "variant"
+
+
+def test_the_same_table_serially_and_on_a_process_pool(serial_table, tmp_path):
+    result = run_sweep(study_from_dict(TINY), None, tmp_path / "p.sqlite", workers=2, progress=False)
+    assert _table(result) == serial_table
+
+
+def test_a_killed_pool_worker_is_replaced_and_every_case_is_done_once(serial_table, tmp_path):
+    killed = []
+
+    def kill_one(key, row):
+        if not killed:
+            victim = multiprocessing.active_children()[0]
+            os.kill(victim.pid, signal.SIGKILL)
+            killed.append(victim.pid)
+
+    result = run_sweep(study_from_dict(TINY), None, tmp_path / "k.sqlite", workers=2, progress=False, on_row=kill_one)
+    assert killed
+    assert _table(result) == serial_table
+    assert sorted(result.computed) == sorted(serial_table)  # each case stored once
+    assert sum(r["attempts"] for r in result.rows) > len(result.rows)  # the lost cases were resubmitted
+
+
+def test_the_same_table_on_dask_with_a_worker_killed(serial_table, tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    )
+    with cluster, distributed.Client(cluster) as client:
+        plain = run_sweep(study_from_dict(TINY), client.get_executor(), tmp_path / "d.sqlite", progress=False)
+        assert _table(plain) == serial_table
+        pids = list(client.run(os.getpid).values())
+        killed = []
+
+        def kill_one(key, row):
+            if not killed:
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+
+        result = run_sweep(
+            study_from_dict(TINY), client.get_executor(), tmp_path / "dk.sqlite", progress=False, on_row=kill_one
+        )
+    assert killed and _table(result) == serial_table
+    assert sorted(result.computed) == sorted(serial_table)
+
+
+def test_an_interrupted_sweep_resumes_with_the_missing_cases_only(serial_table, tmp_path):
+    store = tmp_path / "i.sqlite"
+    seen = []
+
+    def interrupt_after_two(key, row):
+        seen.append(key)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(study_from_dict(TINY), SerialExecutor(), store, progress=False, on_row=interrupt_after_two)
+    with Store(store) as db:
+        assert sorted(r["key"] for r in db.rows()) == sorted(seen)
+    result = run_sweep(study_from_dict(TINY), SerialExecutor(), store, progress=False)
+    assert sorted(result.skipped) == sorted(seen)
+    assert sorted(result.computed) == sorted(set(serial_table) - set(seen))
+    assert _table(result) == serial_table
+    again = run_sweep(study_from_dict(TINY), SerialExecutor(), store, progress=False)
+    assert again.computed == [] and _table(again) == serial_table
+
+
+def test_a_failing_case_is_a_row_not_a_crash(tmp_path):
+    study = study_from_dict(
+        {"name": "f", "fixed": {"duration": 0.2, "floor.kind": "random"}, "grid": {"floor.plates": [1, 40]}}
+    )
+    result = run_sweep(study, SerialExecutor(), tmp_path / "f.sqlite", progress=False)
+    status = {r["params"]["floor.plates"]: (r["status"], r["error"]) for r in result.rows}
+    assert status[1] == ("completed", "")
+    assert status[40][0] == "error" and "no layout of 40 plates" in status[40][1]
+    fell = run_case({**study.cases()[0], "push.rate": 30.0, "duration": 1.0})
+    assert fell["status"] == "fell" and fell["metrics"]["max_tilt"] > 0.5
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        ('name = "x"\n[grid]\nfloor.sed = [1]\n', "floor.sed"),
+        ('name = "x"\n[grid]\nrrc = [1, 0]\n', "rrc"),
+        ('name = "x"\n[fixed]\nmethod = "magic"\n', "method"),
+        ('name = "x"\nsampels = 3\n', "sampels"),
+        ('name = "x"\nsamples = 3\n', "samples"),
+        ('name = "x"\nsamples = 2\n[random]\nplant.mass_scale = {low = 1.2, high = 0.8}\n', "random.plant.mass_scale"),
+        ('name = "x"\n[grid]\nvariant = ["big"]\n', "grid.variant"),
+        ("[grid]\nrrc = [true]\n", "name"),
+        ('name = "x"\n[grid]\ngains.kr = ["ten"]\n', "gains.kr"),
+        ('name = "x"\n[grid\n', "TOML"),
+    ],
+)
+def test_bad_study_files_are_one_line_errors_naming_the_field(tmp_path, text, field):
+    path = tmp_path / "study.toml"
+    path.write_text(text)
+    with pytest.raises(StudyError) as info:
+        load_study(path)
+    message = str(info.value)
+    assert field in message and "\n" not in message and str(path) in message
+
+
+def test_the_cli_rejects_a_bad_study_before_running(tmp_path, capsys):
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="wbc-twmm")
+    register(parser.add_subparsers(dest="command"))
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"name": "b", "grid": {"plant.preset": ["giant"]}}))
+    args = parser.parse_args(["sweep", str(bad), "--out", str(tmp_path / "o")])
+    assert args.handler(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "plant.preset" in err and not (tmp_path / "o").exists()
+
+
+def test_arm_vibration_metric_is_the_cog_jacobian_times_the_joint_deflection():
+    # A synthetic log: the link angle of joint 3 rings 0.01 rad at 3 Hz about the motor angle. To first order the
+    # COG moves by J[:, 3]·δ (Pinocchio's subtree-COM Jacobian), so the RMS is |J[:, 3]|·0.01/√2 per axis.
+    robot = load_robot()
+    t = np.arange(0.0, 4.0, 1e-3)
+    pose = np.array([0.0, *robot.params.nominal_arm_pose])
+    motor = np.tile(pose[1:], (t.size, 1))
+    link = motor.copy()
+    link[:, 2] += 0.01 * np.sin(2 * np.pi * 3.0 * t)
+    zeros2, zeros3 = np.zeros((t.size, 2)), np.zeros((t.size, 3))
+    arrays = {"t": t, "cog": zeros2, "cog_cmd": zeros2, "x_wheel": t * 0, "x_wheel_cmd": t * 0}
+    arrays |= {"theta_body": t * 0, "q_link": link, "q_motor": motor, "tau_reac_true": zeros3, "tau_reac_est": zeros3}
+    m = metrics(RunLog(arrays, {"plant_params": robot.params.as_dict(), "status": "completed"}))
+    expected = np.abs(robot.cog_jacobian(pose)[:, 3]) * 0.01 / np.sqrt(2.0)
+    assert m["arm_vibration_x"] == pytest.approx(expected[0], rel=0.03)
+    assert m["arm_vibration_z"] == pytest.approx(expected[1], rel=0.03)
+    rigid = metrics(RunLog({**arrays, "q_link": motor}, {"status": "completed"}))
+    assert rigid["arm_vibration_x"] == 0.0 and rigid["arm_vibration_z"] == 0.0
+
+
+def test_summary_pairs_rrc_runs_and_bootstraps_the_mean(serial_table, tmp_path):
+    with Store(tmp_path / "r.sqlite") as db:
+        for i, (rrc, vib) in enumerate([(True, 1.0), (False, 2.0), (True, 3.0), (False, 4.0)]):
+            row = {"status": "completed", "metrics": dict.fromkeys(("vibration_x", "vibration_z"), vib)}
+            row["metrics"] |= dict.fromkeys(("arm_vibration_x", "arm_vibration_z", "arrival_time"), vib)
+            db.put(f"k{i}", "s", {"rrc": rrc, "floor.seed": i // 2, "plant.preset": "nominal"}, row, 1)
+        rows = db.rows()
+    assert [(a["key"], b["key"]) for a, b in pairs(rows)] == [("k0", "k1"), ("k2", "k3")]
+    summary = summarise(rows, "plant.preset")["nominal"]
+    assert summary["pairs"] == 2 and summary["stayed_up"] == {"with_rrc": 1.0, "without_rrc": 1.0}
+    red = summary["reduction"]["vibration_x"]  # 50% and 25%
+    assert red["mean"] == pytest.approx(37.5) and 25.0 <= red["low"] <= red["mean"] <= red["high"] <= 50.0
+    mean, low, high = bootstrap_ci(np.random.default_rng(0).normal(10.0, 1.0, 400), seed=1)
+    assert low < 10.0 < high and high - low == pytest.approx(2 * 1.96 / 20, rel=0.15)  # the normal-theory width
+    written = write_report(rows, "plant.preset", tmp_path / "report")
+    assert {p.name for p in written} >= {"summary.json", "summary.md", "rows.csv", "reductions.png"}
