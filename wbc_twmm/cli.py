@@ -86,14 +86,24 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+_RECEIVED: list[int] = []
+"""Signals received while the current command runs (the first one decides the exit status)."""
+
+
 @contextlib.contextmanager
 def _signals_interrupt() -> Iterator[None]:
-    """SIGINT and SIGTERM raise :class:`Interrupted` in this block; a second signal is ignored (cleanup runs)."""
-    received: list[int] = []
+    """SIGINT and SIGTERM raise :class:`Interrupted` in this block; a second signal is only recorded (cleanup runs).
+
+    A compiled extension may turn the exception into another one (pybind11 reports "incompatible function
+    arguments" when a signal lands while it converts arguments) or swallow it: the signal is recorded in
+    :data:`_RECEIVED` all the same, :func:`_check_interrupted` raises it again before a set is committed, and
+    :func:`_run` exits with its status whatever the exception.
+    """
+    _RECEIVED.clear()
 
     def handler(signum: int, frame: FrameType | None) -> None:
-        received.append(signum)
-        if len(received) == 1:
+        _RECEIVED.append(signum)
+        if len(_RECEIVED) == 1:
             raise Interrupted(signum)
 
     try:
@@ -106,6 +116,12 @@ def _signals_interrupt() -> Iterator[None]:
     finally:
         for s, old in previous.items():
             signal.signal(s, old)
+
+
+def _check_interrupted() -> None:
+    """Raise :class:`Interrupted` if a signal came (and its exception was lost in a compiled extension)."""
+    if _RECEIVED:
+        raise Interrupted(_RECEIVED[0])
 
 
 class UsageError(Exception):
@@ -631,6 +647,7 @@ def run_rough_floor(args: argparse.Namespace) -> int:
         rough_floor_figures(logs, folder)
         replayed = logs.get("with RRC") or next(iter(logs.values()))
         save_log_replay(replayed, folder / "replay.html", terrain)
+        _check_interrupted()
         written = outputs.commit()
     print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written))
     return 0
@@ -668,6 +685,7 @@ def run_paper_sim(args: argparse.Namespace) -> int:
         }
         _write_summary(outputs.path, summary)
         parameter_variation_figures(logs, outputs.path)
+        _check_interrupted()
         written = outputs.commit()
     print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written))
     return 0
@@ -735,9 +753,9 @@ def replay_command(args: argparse.Namespace) -> int:
 
     source = args.log.with_suffix(".npz")
     out = args.out or source.with_suffix(".html")
-    _check_html_path(out)
     server = _page_server(args.port) if args.serve else None
     try:
+        _check_html_path(out)
         with _log_errors():
             log = load_log(args.log)
             path = save_log_replay(log, out, log_terrain(log.metadata, source), args.fps, source)
@@ -748,6 +766,7 @@ def replay_command(args: argparse.Namespace) -> int:
             try:
                 server.serve_forever()
             except Interrupted:
+                _RECEIVED.clear()  # the documented way to stop serving: not an interruption of work
                 print("stopped serving", flush=True)
     finally:
         if server is not None:
@@ -770,6 +789,7 @@ def plot_command(args: argparse.Namespace) -> int:
             label = str(log.metadata.get("label") or path.stem)
             logs[label if label not in logs else f"{label} ({path.stem})"] = log
         rough_floor_figures(logs, outputs.path)
+        _check_interrupted()
         written = outputs.commit()
     print(f"wrote {len(written)} figures to {outputs.out}/: " + ", ".join(p.name for p in written))
     return 0
@@ -868,6 +888,11 @@ def bench_command(args: argparse.Namespace) -> int:
 
 
 # -- entry points ---------------------------------------------------------------------------------------------------
+def _interrupted(prog: str, signum: int) -> int:
+    print(f"{prog}: interrupted by {signal.Signals(signum).name}; earlier results kept", file=sys.stderr)
+    return EXIT_INTERRUPTED[signum]
+
+
 def _run(build: Callable[[], argparse.ArgumentParser], argv: Sequence[str] | None) -> int:
     """Parse and run a command under SIGINT/SIGTERM handling; every failure is one line on stderr."""
     prog = "wbc-twmm"
@@ -876,19 +901,26 @@ def _run(build: Callable[[], argparse.ArgumentParser], argv: Sequence[str] | Non
             parser = build()
             prog = parser.prog
             args = parser.parse_args(argv)
-            return args.handler(args)
+            status = args.handler(args)
+            return _interrupted(prog, _RECEIVED[0]) if _RECEIVED else status
         except Interrupted as stop:
-            print(f"{prog}: interrupted by {signal.Signals(stop.signum).name}; earlier results kept", file=sys.stderr)
-            return EXIT_INTERRUPTED[stop.signum]
+            return _interrupted(prog, stop.signum)
         except KeyboardInterrupt:  # raised by a handler other than ours
-            print(f"{prog}: interrupted; earlier results kept", file=sys.stderr)
-            return EXIT_INTERRUPTED[signal.SIGINT]
+            return _interrupted(prog, signal.SIGINT)
         except UsageError as err:
+            if _RECEIVED:
+                return _interrupted(prog, _RECEIVED[0])
             print(f"{prog}: error: {err} (see {prog} --help)", file=sys.stderr)
             return 2
         except (CommandError, OSError) as err:  # an unusable log, a failed write
+            if _RECEIVED:
+                return _interrupted(prog, _RECEIVED[0])
             print(f"{prog}: error: {err}".replace("\n", " "), file=sys.stderr)
             return 1
+        except BaseException:
+            if _RECEIVED:  # the signal's exception, turned into another one by a compiled extension
+                return _interrupted(prog, _RECEIVED[0])
+            raise
         finally:
             outputs = sys.modules.get(f"{__package__}.outputs")
             if outputs is not None:  # a signal that came between a set's last use and its discard

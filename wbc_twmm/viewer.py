@@ -690,7 +690,7 @@ def live_view_callback(viewer: LiveViewer, *, real_time: bool = True, warn: Call
     and commanded COG, and with ``real_time`` sleeps so that simulated time runs no faster than real time. The
     viewer is a helper, never a point of failure: if its server stops or stops answering, ``warn`` is called once
     with a one-line message, the viewer is closed, and the callback does nothing from then on (the run goes on at
-    full speed).
+    full speed); a callback made for a closed viewer does nothing either.
 
     Args:
         viewer: an open live viewer.
@@ -698,16 +698,14 @@ def live_view_callback(viewer: LiveViewer, *, real_time: bool = True, warn: Call
         warn: where the warning goes (default: a line on stderr).
     """
     start = time.monotonic()
-    alive = [True]
 
     def on_tick(plant: Any, controller: Any) -> None:
-        if not alive[0]:
+        if not viewer.is_open:  # lost (and warned about) in this run or an earlier one, or closed by its owner
             return
         state = controller.last
         try:
             shown = viewer.maybe_display(plant.t, plant.q, cog=state.cog_measured, cog_cmd=state.cog_command)
         except ViewerError as err:
-            alive[0] = False
             viewer.close()
             message = f"warning: live viewer lost at t = {plant.t:.3f} s ({err}); the run goes on without it"
             if warn is None:
