@@ -14,12 +14,27 @@ from wbc_twmm.tasks import (
     PostureTask,
     ResonanceRatioTask,
 )
+from wbc_twmm.tasks.qp import WarmQP
 
 BODY_ARM = ("body", "arm1", "arm2", "arm3")
 ARM = BODY_ARM[1:]
 PANDA_ARM = tuple(f"panda_joint{i}" for i in range(1, 8))
 PANDA_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, 0.0])
 W = np.array([2.0, 1.0, 0.5, 0.25])  # a non-uniform joint weighting (eq 30)
+
+
+@pytest.fixture
+def qp_calls(monkeypatch):
+    """Counts the proxsuite solves (``WarmQP.solve``) made during a test: a QP test must call the solver."""
+    calls = []
+    original = WarmQP.solve
+
+    def spy(self, *args):
+        calls.append(1)
+        return original(self, *args)
+
+    monkeypatch.setattr(WarmQP, "solve", spy)
+    return calls
 
 
 def twmm_problem(robot, th=(0.05, 0.6, -0.9, 0.4), dth=(0.3, -0.5, 0.8, 0.2), seed=0):
@@ -43,15 +58,16 @@ def primary_error(task, sol, config):
 
 
 @pytest.mark.parametrize("method", ["nullspace", "qp"])
-def test_primary_exact_whatever_the_secondary_asks(robot, method):
+def test_primary_exact_whatever_the_secondary_asks(robot, method, qp_calls):
     for seed in range(5):
         config, cog, rrc = twmm_problem(robot, seed=seed)
         rrc.set_reaction_torque(np.random.default_rng(seed).uniform(-1e3, 1e3, 3))  # a wild secondary request
-        stack = TaskStack(robot.model, [cog, rrc], method=method, joints=BODY_ARM, weights=W)
+        stack = TaskStack(robot.model, [cog, rrc], method=method, joints=BODY_ARM, weights=W, qp_shortcut=False)
         sol = stack.solve(config)
         assert sol.status is Status.SOLVED, sol.message
-        tol = 1e-10 if method == "nullspace" else 1e-7
+        tol = 1e-10 if method == "nullspace" else 1e-8
         np.testing.assert_allclose(primary_error(cog, sol, config), 0.0, atol=tol)
+    assert (len(qp_calls) > 0) == (method == "qp")
 
 
 def test_incompatible_secondary_is_the_least_squares_optimum_in_the_null_space(robot):
@@ -69,7 +85,7 @@ def test_incompatible_secondary_is_the_least_squares_optimum_in_the_null_space(r
     assert sol.residuals[1] > 1.0  # really incompatible
 
 
-def test_compatible_secondary_is_met_and_three_levels_keep_strict_priority(panda):
+def test_compatible_secondary_is_met_and_three_levels_keep_strict_priority(panda, qp_calls):
     config = Configuration(panda, PANDA_HOME, 0.1 * np.ones(panda.nv))
     com = CoMTask(panda, kp=50.0, kd=10.0)
     com.set_target(pin.centerOfMass(panda, panda.createData(), PANDA_HOME) + [0.03, -0.02, 0.01])
@@ -87,15 +103,16 @@ def test_compatible_secondary_is_met_and_three_levels_keep_strict_priority(panda
     x0 = np.linalg.lstsq(A12, b12, rcond=None)[0]
     u = np.linalg.lstsq(Z, posture.acceleration - x0, rcond=None)[0]
     np.testing.assert_allclose(sol.qdd_joints, x0 + Z @ u, atol=1e-9)
-    qp = TaskStack(panda, [com, wrist, posture], method="qp", joints=PANDA_ARM).solve(config)
+    qp = TaskStack(panda, [com, wrist, posture], method="qp", joints=PANDA_ARM, qp_shortcut=False).solve(config)
     np.testing.assert_allclose(qp.qdd_joints, sol.qdd_joints, atol=1e-6)
+    assert len(qp_calls) >= 3  # a QP per level (the bound-free solve may refine once)
 
 
-def test_nullspace_and_qp_agree_without_active_bounds(robot, panda):
+def test_nullspace_and_qp_agree_without_active_bounds(robot, panda, qp_calls):
     config, cog, rrc = twmm_problem(robot)
     limits = JointLimits(qdd_max=1e4)  # present, never active
     ns = TaskStack(robot.model, [cog, rrc], joints=BODY_ARM, weights=W).solve(config).qdd_joints
-    qp = TaskStack(robot.model, [cog, rrc], method="qp", joints=BODY_ARM, weights=W, limits=limits)
+    qp = TaskStack(robot.model, [cog, rrc], method="qp", joints=BODY_ARM, weights=W, limits=limits, qp_shortcut=False)
     for _ in range(3):  # warm-started ticks
         sol = qp.solve(config)
         assert sol.status is Status.SOLVED, sol.message
@@ -106,8 +123,25 @@ def test_nullspace_and_qp_agree_without_active_bounds(robot, panda):
     posture = PostureTask(panda, PANDA_ARM, kp=10.0, kd=5.0)
     posture.set_target(PANDA_HOME[:7] + 0.1)
     a = TaskStack(panda, [com, posture], joints=PANDA_ARM).solve(pconfig).qdd_joints
-    b = TaskStack(panda, [com, posture], method="qp", joints=PANDA_ARM).solve(pconfig).qdd_joints
+    b = TaskStack(panda, [com, posture], method="qp", joints=PANDA_ARM, qp_shortcut=False).solve(pconfig).qdd_joints
     np.testing.assert_allclose(b, a, atol=1e-6)
+    assert len(qp_calls) >= 3 * 2 + 2  # every solve above ran the solver, a QP per level
+
+
+@pytest.mark.parametrize("method", ["qp", "qp-paper"])
+def test_the_shortcut_returns_the_qps_optimum(robot, panda, method, qp_calls):
+    """The analytic answer the shortcut returns is what the solver finds (its argument in TaskStack._qp_solve)."""
+    config, cog, rrc = twmm_problem(robot)
+    limits = JointLimits(qdd_max=1e4)
+    kwargs = dict(method=method, joints=BODY_ARM, weights=W, limits=limits)
+    short = TaskStack(robot.model, [cog, rrc], **kwargs).solve(config)
+    assert not qp_calls  # the shortcut really skipped the solver
+    full = TaskStack(robot.model, [cog, rrc], **kwargs, qp_shortcut=False).solve(config)
+    assert len(qp_calls) >= 2
+    np.testing.assert_allclose(short.qdd_joints, full.qdd_joints, atol=1e-7)
+    gap = np.abs(short.qdd_joints - full.qdd_joints).max()
+    assert gap < 1e-7, gap
+    assert full.residuals[0] == pytest.approx(short.residuals[0], abs=1e-8)
 
 
 def test_paper_method_adds_the_null_space_reference_without_projection(robot):
@@ -120,7 +154,7 @@ def test_paper_method_adds_the_null_space_reference_without_projection(robot):
     np.testing.assert_allclose(sol.qdd_joints, expected, atol=1e-10)
 
 
-def test_acceleration_bounds_active_primary_degrades_only_as_far_as_forced(robot):
+def test_acceleration_bounds_active_primary_degrades_only_as_far_as_forced(robot, qp_calls):
     config, cog, rrc = twmm_problem(robot)
     cog.set_gains(4e4, 400.0)  # a primary request the bounds cannot allow
     qdd_max = 20.0
@@ -138,9 +172,10 @@ def test_acceleration_bounds_active_primary_degrades_only_as_far_as_forced(robot
     slack = stack.regularization * np.sum(J * J) * np.sum((best.x - x_1) ** 2)
     assert best_res**2 - 1e-9 <= sol.residuals[0] ** 2 <= best_res**2 + slack + 1e-9
     assert best_res > 1.0  # the bound really is active
+    assert qp_calls
 
 
-def test_torque_bounds_active_on_the_panda(panda):
+def test_torque_bounds_active_on_the_panda(panda, qp_calls):
     config = Configuration(panda, PANDA_HOME, np.zeros(panda.nv))
     com = CoMTask(panda, kp=2e3, kd=50.0)
     com.set_target(pin.centerOfMass(panda, panda.createData(), PANDA_HOME) + [0.05, 0.0, 0.0])
@@ -171,9 +206,10 @@ def test_torque_bounds_active_on_the_panda(panda):
     slack = stack.regularization * np.sum(J * J) * np.sum((x_opt - x_1) ** 2)
     assert best_res**2 - 1e-8 <= sol.residuals[0] ** 2 <= best_res**2 + slack + 1e-8
     assert best_res > 0.1  # really limited
+    assert qp_calls
 
 
-def test_underactuated_dynamics_keep_the_passive_joint_torque_free(robot):
+def test_underactuated_dynamics_keep_the_passive_joint_torque_free(robot, qp_calls):
     config, cog, rrc = twmm_problem(robot)
     dyn = Dynamics(actuated=ARM, tau_max=50.0, passive=("body",))
     stack = TaskStack(robot.model, [cog, rrc], method="qp", joints=BODY_ARM, dynamics=dyn)
@@ -181,9 +217,10 @@ def test_underactuated_dynamics_keep_the_passive_joint_torque_free(robot):
     tau_full = pin.rnea(robot.model, robot.model.createData(), config.q, config.v, sol.qdd)
     assert abs(tau_full[robot.joints["body"].idx_v]) < 1e-6  # the passive row of M q̈ + h = Sᵀτ
     np.testing.assert_allclose(sol.tau, tau_full[robot.v_arm], atol=1e-8)
+    assert qp_calls
 
 
-def test_passive_joint_excluded_from_the_primary(robot):
+def test_passive_joint_excluded_from_the_primary(robot, qp_calls):
     config, _, rrc = twmm_problem(robot)
     model = robot.model
     cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=100.0, movable_joints=ARM, name="cog")
@@ -192,7 +229,8 @@ def test_passive_joint_excluded_from_the_primary(robot):
     posture.set_target([0.2])
     for method in ("nullspace", "qp"):
         sol = TaskStack(model, [cog, posture], method=method, joints=BODY_ARM).solve(config)
-        np.testing.assert_allclose(primary_error(cog, sol, config), 0.0, atol=1e-7)
+        np.testing.assert_allclose(primary_error(cog, sol, config), 0.0, atol=1e-8)
+        assert bool(qp_calls) == (method == "qp")
         # θ0 moves only through the posture level, without disturbing the primary.
         assert abs(sol.qdd[robot.joints["body"].idx_v]) > 1e-3
     only = TaskStack(model, [cog], joints=BODY_ARM).solve(config)
@@ -201,14 +239,15 @@ def test_passive_joint_excluded_from_the_primary(robot):
 
 
 @pytest.mark.parametrize("method", ["nullspace", "paper", "qp"])
-def test_singular_configuration_gives_a_finite_bounded_result(robot, method):
+def test_singular_configuration_gives_a_finite_bounded_result(robot, method, qp_calls):
     """Arm stretched upright: ∂G_z/∂θ = 0, the COG Jacobian has rank 1."""
     for offset in (0.0, 1e-6, 1e-4):
         th = np.array([offset, 0.0, 0.0, 0.0])
         config, cog, rrc = twmm_problem(robot, th=th, dth=(0, 0, 0, 0))
         cog.set_target(robot.cog(th) + [0.0, -0.05])  # straight down: infeasible at first order
-        sol = TaskStack(robot.model, [cog, rrc], method=method, joints=BODY_ARM).solve(config)
+        sol = TaskStack(robot.model, [cog, rrc], method=method, joints=BODY_ARM, qp_shortcut=False).solve(config)
         assert np.all(np.isfinite(sol.qdd))
+        assert bool(qp_calls) == (method == "qp")
         assert np.abs(sol.qdd).max() < 1e4
         assert np.linalg.matrix_rank(cog.jacobian, tol=1e-6) == 1 or offset > 0
 
@@ -244,7 +283,7 @@ def test_closed_loop_panda_com_reaches_a_target_5cm_away(panda):
     np.testing.assert_allclose(q[:7], res.x, atol=2e-3)
 
 
-def test_infeasible_constraints_fall_back_with_a_status(robot):
+def test_infeasible_constraints_fall_back_with_a_status(robot, qp_calls):
     config, cog, rrc = twmm_problem(robot)
     # Gravity needs a large θ̈0 of the passive joint; tiny acceleration bounds make M_p q̈ + h_p = 0 impossible.
     dyn = Dynamics(actuated=ARM, passive=("body",))
@@ -256,6 +295,7 @@ def test_infeasible_constraints_fall_back_with_a_status(robot):
     assert "null-space solution clipped" in sol.message
     assert np.all(np.abs(sol.qdd_joints) <= 1e-3 + 1e-12)
     assert "infeasible" in stack.dump_status(sol)
+    assert qp_calls
 
 
 def test_dump_status_lists_levels_with_units(robot):
@@ -292,7 +332,7 @@ def test_bad_stack_inputs_raise_clear_errors(robot, panda):
         TaskStack(model, [cog], joints=BODY_ARM, method="qp", dynamics=Dynamics(actuated=("motor",)))
 
 
-def test_qp_paper_is_eq_31_when_no_bound_binds_and_respects_active_bounds(robot):
+def test_qp_paper_is_eq_31_when_no_bound_binds_and_respects_active_bounds(robot, qp_calls):
     model = robot.model
     config = Configuration(model, robot.configuration(np.array([0.05, 0.5, -1.2, 0.1])))
     cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=900.0, kd=60.0)
@@ -301,8 +341,11 @@ def test_qp_paper_is_eq_31_when_no_bound_binds_and_respects_active_bounds(robot)
     rrc.set_target(np.array([0.52, -1.21, 0.09]))
     rrc.set_reaction_torque(np.array([0.05, -0.02, 0.01]))
     paper = TaskStack(model, [cog, rrc], method="paper", joints=BODY_ARM, weights=W).solve(config).qdd_joints
-    free = TaskStack(model, [cog, rrc], method="qp-paper", joints=BODY_ARM, weights=W, limits=JointLimits())
+    free = TaskStack(
+        model, [cog, rrc], method="qp-paper", joints=BODY_ARM, weights=W, limits=JointLimits(), qp_shortcut=False
+    )
     np.testing.assert_allclose(free.solve(config).qdd_joints, paper, atol=1e-9)
+    assert len(qp_calls) >= 2  # the solver's answer (a QP per level), not the shortcut's
     # a bound that cuts the paper's solution on joint arm2: respected, and the other joints take over the primary
     # task: its error is far below that of the paper's solution merely clipped at the bound
     cap = 0.5 * abs(paper[2])
@@ -320,3 +363,81 @@ def test_qp_paper_is_eq_31_when_no_bound_binds_and_respects_active_bounds(robot)
 
 def cog_now(robot, config):
     return robot.cog(config.q[robot.q_body_arm])
+
+
+def documented_bound(stack, com, posture):
+    """The bound docs/tasks.md ("Robust solves") gives for a COM primary and a posture on every joint [rad/s²].
+
+    Each level's step is at most c·min(‖r‖/ε, max_step) in the W-norm (W = I here), c = 1.155 for an analytic
+    level (λ = ε/2) and 3.16 for a damped QP level (the tie-break toward the damped analytic step); a reference φ
+    on every joint adds at most ‖φ‖ + ‖q̈_above‖; "qp-weighted" is bounded by (ε/2λ)·min(‖b‖/ε, max_step).
+    """
+    b1 = com.acceleration - com.drift if stack.drift else com.acceleration
+    phi = posture.acceleration
+    eps, cap = stack.threshold, stack.max_step
+    if stack.method == "qp-weighted":
+        b = np.concatenate([b1, phi])
+        return eps / (2 * stack.damping) * min(np.linalg.norm(b) / eps, cap)
+    first = (3.16 if stack.method == "qp" else 1.155) * min(np.linalg.norm(b1) / eps, cap)
+    if stack.method in ("paper", "qp-paper"):
+        return first + np.linalg.norm(phi)
+    return 2 * first + np.linalg.norm(phi)
+
+
+@pytest.mark.parametrize("method", ["nullspace", "paper", "qp", "qp-paper", "qp-weighted"])
+def test_singular_pose_and_unreachable_target_5000_ticks_stay_bounded(panda, method):
+    """The Panda stretched straight up (COM Jacobian singular) asked to raise its COM by 1 m, for 5 s at 1 kHz."""
+    q = np.zeros(panda.nq)
+    v = np.zeros(panda.nv)
+    config = Configuration(panda, q, v)
+    com = CoMTask(panda, kp=100.0, kd=20.0)
+    com.set_target(pin.centerOfMass(panda, panda.createData(), q) + [0.3, 0.0, 1.0])
+    posture = PostureTask(panda, PANDA_ARM, kp=10.0, kd=5.0)
+    posture.set_target(PANDA_HOME[:7])
+    stack = TaskStack(panda, [com, posture], method=method, joints=PANDA_ARM, qp_shortcut=False)
+    dt, worst, damped = 1e-3, 0.0, 0
+    for _ in range(5000):
+        sol = stack.solve(config)
+        assert np.all(np.isfinite(sol.qdd))
+        assert "bounds active" not in sol.message  # there are no bounds in this stack
+        if sol.status is Status.DEGRADED:
+            assert "damped" in sol.message, sol.message  # the true reason
+            damped += 1
+        ratio = np.linalg.norm(sol.qdd_joints) / documented_bound(stack, com, posture)
+        worst = max(worst, ratio)
+        v = v + dt * sol.qdd
+        q = pin.integrate(panda, q, dt * v)
+        config.update(q, v)
+    assert worst <= 1.0 + 1e-9, worst
+    assert np.all(np.isfinite(q)) and np.abs(v).max() < 1e3
+    assert damped > 0
+    if method != "qp-weighted":  # the hierarchies end stretched toward the target, still damped
+        assert sol.status is Status.DEGRADED  # (the weighted QP ends at its weighted optimum away from σ < ε)
+
+
+def test_limits_are_sized_by_a_floating_base_model():
+    """A free flyer (nq = nv + 1): position limits on the other joints only, velocity/acceleration on all of nv."""
+    from wbc_twmm.tasks import JointSubset, load_example_robot
+
+    robot = load_example_robot("solo12")
+    model = robot.model
+    limits = JointLimits.from_model(model, qdd_max=50.0, horizon=0.01)
+    compiled = limits.compile(model.nv, JointSubset.all(model), model)
+    assert compiled.q_lo.shape == (model.nv,)
+    assert np.all(np.isinf(compiled.q_lo[:6])) and np.all(np.isinf(compiled.v_max[:6]))
+    np.testing.assert_array_equal(compiled.q_lo[6:], model.lowerPositionLimit[7:])
+    q = robot.q0.copy()
+    q[7] = model.upperPositionLimit[7] - 1e-5  # the first leg joint at its upper limit
+    lb, ub, relaxed = compiled.acceleration_bounds(q, np.zeros(model.nv))
+    assert ub[6] == pytest.approx(2 * 1e-5 / 0.01**2) and not relaxed.any()
+    assert np.all(ub[:6] == 50.0)
+    # Hand-built limits per configuration coordinate (nq) or per velocity coordinate (nv) both work.
+    for q_max in (model.upperPositionLimit, np.r_[np.full(6, np.inf), model.upperPositionLimit[7:]]):
+        JointLimits(qdd_max=50.0, q_max=q_max).compile(model.nv, JointSubset.all(model), model)
+    with pytest.raises(ValueError, match=r"limits.q_max must be a scalar or have shape \(18,\)"):
+        JointLimits(q_max=np.zeros(5)).compile(model.nv, JointSubset.all(model), model)
+    # and a stack on the whole robot (free flyer included) takes them
+    com = CoMTask(model, kp=10.0)
+    com.set_target(pin.centerOfMass(model, model.createData(), robot.q0))
+    sol = TaskStack(model, [com], method="qp", limits=limits, qp_shortcut=False).solve(Configuration(model, q))
+    assert np.all(sol.qdd_joints <= ub + 1e-7)

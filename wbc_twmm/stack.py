@@ -160,6 +160,7 @@ class _Level:
             if sorted(pos.tolist()) == list(range(n)):
                 self.full_joint_pos = pos  # the task is a reference q̈_null on every stack joint
         self.damped = False
+        self.damping_used = 0.0  # λ_k of the last damped inverse [σ units]
         self.single = len(tasks) == 1
         self.joint_space = self.single and isinstance(only, JointSpaceTask)
         self.unit_scale = bool(np.all(self.scale == 1.0))
@@ -237,6 +238,7 @@ class _ContactLevel:
         self.A, self.b = A, b
         self.m = len(b)
         self.damped = False
+        self.damping_used = 0.0
 
 
 def _positions(subset: JointSubset, stack_joints: JointSubset, field: str) -> np.ndarray:
@@ -258,6 +260,9 @@ class TaskStack:
             the paper's virtual inertia I_vn.
         damping: λ_max of the damped pseudo-inverse (σ units: task unit/rad, after √weight and W^(-1/2) scaling).
         threshold: ε, the singular value below which damping starts (≥ damping).
+        max_step: q̈_max [rad/s²], the step a level may ask for before its damping grows with its residual r:
+            ε_k = max(ε, ‖r‖/q̈_max), λ_k = λ·ε_k/ε; each analytic level's step is then at most
+            1.155·min(‖r‖/ε, q̈_max) in the W-norm for the default λ = ε/2 (docs/tasks.md, "Robust solves").
         drift: subtract J̇·v from the task accelerations; default: yes, except for ``"paper"`` (eq 31).
         limits: joint acceleration/position/velocity limits over ``joints`` (enforced by the QP methods,
             reported as a degraded status when an analytic solution violates them).
@@ -294,6 +299,7 @@ class TaskStack:
         weights: float | Sequence[float] | np.ndarray = 1.0,
         damping: float = 1e-3,
         threshold: float = 2e-3,
+        max_step: float = 1e4,
         drift: bool | None = None,
         limits: JointLimits | None = None,
         dynamics: Dynamics | None = None,
@@ -317,6 +323,7 @@ class TaskStack:
         self.threshold = positive("threshold", threshold)
         if self.threshold < self.damping:
             raise ValueError(f"threshold ({threshold}) must be at least damping ({damping})")
+        self.max_step = positive("max_step", max_step)
         self.drift = (method not in _PAPER_METHODS) if drift is None else bool(drift)
         if regularization is None:
             regularization = 1e-8 if len(contacts) else 1e-6
@@ -564,12 +571,20 @@ class TaskStack:
         bias = nle + mass[:, self._others] @ qdd[self._others] if len(self._others) else nle
         return mass, nle, bias
 
-    def _pinv(self, A: np.ndarray, level: _Level | None) -> np.ndarray:
-        """W-weighted pseudo-inverse, damped for a level's step, exact (rank-truncated) when ``level`` is None."""
+    def _pinv(self, A: np.ndarray, level: _Level | None, residual: float = 0.0) -> np.ndarray:
+        """W-weighted pseudo-inverse, damped for a level's step, exact (rank-truncated) when ``level`` is None.
+
+        The damping scales with the level's residual r (the step it asks for): ε_k = max(ε, ‖r‖/max_step) and
+        λ_k = λ·ε_k/ε, so that the step ‖Δq̈‖_W ≤ 1.155·‖r‖/ε_k = 1.155·min(‖r‖/ε, max_step) for λ = ε/2 (the
+        largest of σ/(σ² + λ_k²(1 − σ²/ε_k²)) over σ, and 1/σ ≤ 1/ε_k above ε_k; docs/tasks.md).
+        """
         w_inv = None if self._unit_weights else self._w_inv
-        pinv, damped = weighted_pinv(A, w_inv, self.damping, self.threshold, exact=level is None)
-        if level is not None:
-            level.damped |= damped
+        scale = max(1.0, residual / (self.threshold * self.max_step))
+        lam, eps = self.damping * scale, self.threshold * scale
+        pinv, damped = weighted_pinv(A, w_inv, lam, eps, exact=level is None)
+        if level is not None and damped:
+            level.damped = True
+            level.damping_used = max(getattr(level, "damping_used", 0.0), lam)
         return pinv
 
     def _nullspace(self, partial: list[np.ndarray] | None = None, levels: Sequence | None = None) -> np.ndarray:
@@ -583,7 +598,7 @@ class TaskStack:
         proj = None  # the null-space projector of the levels above; None means identity
         first: tuple[np.ndarray, np.ndarray] | None = None  # (A⁺, A) of level 1
         for k, level in enumerate(levels):
-            level.damped = False
+            level.damped, level.damping_used = False, 0.0
             if level.full_joint_pos is not None:
                 # A reference φ on every joint, measured in W: x + P·(φ − x). Nothing is left for lower levels.
                 phi = level.reference()
@@ -605,11 +620,9 @@ class TaskStack:
             A_step = A_proj
             if len(level.excluded):
                 A_step = level.A @ self._masked(proj, level)
-            pinv = self._pinv(A_step, level)
-            if k == 0:
-                x = pinv @ level.b
-            else:
-                x = x + pinv @ (level.b - level.A @ x)
+            r = level.b if k == 0 else level.b - level.A @ x
+            pinv = self._pinv(A_step, level, math.sqrt(float(r @ r)))
+            x = pinv @ r if k == 0 else x + pinv @ r
             if partial is not None:
                 partial.append(x)
             if k == len(levels) - 1:
@@ -630,12 +643,12 @@ class TaskStack:
     def _paper(self) -> np.ndarray:
         x = np.zeros(self.n)
         for level in self.levels:
-            level.damped = False
+            level.damped, level.damping_used = False, 0.0
             if level.full_joint_pos is not None:
                 x = x + level.reference()
             else:
                 A = level.A if not len(level.excluded) else level.A * level.mask  # W⁻¹ masked: fixed joints
-                x = x + self._pinv(A, level) @ level.b
+                x = x + self._pinv(A, level, math.sqrt(float(level.b @ level.b))) @ level.b
         return x
 
     # -- QP -------------------------------------------------------------------------------------------------------
@@ -728,16 +741,20 @@ class TaskStack:
             notes.append(f"position/velocity limits unreachable within the acceleration bounds on {names}")
         hard = self._hard(dyn, bounds, qdd)
         if self.method == "qp-weighted":
-            for level in self.levels:
-                level.damped = False
+            w_half = np.sqrt(self._w_inv)
+            for level in self.levels:  # near a singularity (σ < ε) the damping shapes the answer: say where
+                sigma = np.linalg.svd(level.A * w_half, compute_uv=False)
+                level.damped = bool(len(sigma)) and float(sigma.min()) < self.threshold
             A_all = np.vstack([lv.A for lv in self.levels])
             b_all = np.concatenate([lv.b for lv in self.levels])
             scale = _objective_scale(A_all)
-            H, g = self._objective(A_all, b_all, scale, np.zeros(self.n), self._zero_forces, True)
+            # Damping λ scaled with the request like the analytic levels': ‖q̈‖_W ≤ (ε/2λ)·min(‖b‖/ε, max_step).
+            lam = self.damping * max(1.0, math.sqrt(float(b_all @ b_all)) / (self.threshold * self.max_step))
+            H, g = self._objective(A_all, b_all, scale, np.zeros(self.n), self._zero_forces, lam)
             z, ok, name = self._qps[0].solve(H, g, hard.E, hard.e, hard.C, hard.l, hard.u, hard.lb, hard.ub)
             if not ok:
                 return self._fallback(name, 1, dyn, hard, notes)
-            self._note_active_bounds(z, hard, None, notes)
+            self._note_active_bounds(z, hard, None, notes, lam)
             return z[: self.n], z[self.n :] * self._force_unit, Status.SOLVED
         if self.method == "qp-paper":
             return self._qp_paper(dyn, hard, notes)
@@ -777,14 +794,14 @@ class TaskStack:
                 level.b = b
 
     def _objective(
-        self, A: np.ndarray, b: np.ndarray, scale: float, target: np.ndarray, force_target: np.ndarray, damped: bool
+        self, A: np.ndarray, b: np.ndarray, scale: float, target: np.ndarray, force_target: np.ndarray, lam: float
     ) -> tuple[np.ndarray, np.ndarray]:
         """H, g of (‖A·q̈ − b‖² + μ·‖q̈ − t‖²_W + ρ_f·‖f − f_t‖²)/‖A‖²_F.
 
-        μ = ρ·‖A‖²_F, raised to the damping λ² when ``damped`` (the level's analytic inverse was damped: σ < ε).
+        μ = max(ρ·‖A‖²_F, λ²): ``lam`` is the damping λ_k of the level's analytic inverse (0 when undamped).
         """
         n, nz = self.n, self.n + self._nf
-        mu = max(self.regularization, self.damping * self.damping / scale) if damped else self.regularization
+        mu = max(self.regularization, lam * lam / scale)
         reg_w = mu * self._w_norm
         H = np.zeros((nz, nz))
         H[:n, :n] = (A.T @ A) / scale
@@ -801,7 +818,8 @@ class TaskStack:
         n, nz = self.n, self.n + self._nf
         z_prev = np.zeros(nz)
         for k, (level, qp) in enumerate(zip(self.levels, self._qps, strict=True)):
-            H, g = self._objective(level.A, level.b, _objective_scale(level.A), targets[k], forces, level.damped)
+            lam = level.damping_used if level.damped else 0.0
+            H, g = self._objective(level.A, level.b, _objective_scale(level.A), targets[k], forces, lam)
             blocks = [np.hstack([lv.A, np.zeros((lv.m, nz - n))]) for lv in self.levels[:k]]
             values = [lv.A @ z_prev[:n] for lv in self.levels[:k]]
             if len(level.excluded):
@@ -817,7 +835,7 @@ class TaskStack:
             if ok and not level.damped and np.abs(z[:n] - targets[k]).max() > 1e-9 * (1.0 + np.abs(targets[k]).max()):
                 # A bound moved the optimum away from the tie-break target, which then biases the level by O(ρ):
                 # one proximal step (the same QP, tie-break toward this solution) cuts the bias by another O(ρ).
-                H, g = self._objective(level.A, level.b, _objective_scale(level.A), z[:n], z[n:], False)
+                H, g = self._objective(level.A, level.b, _objective_scale(level.A), z[:n], z[n:], 0.0)
                 z, ok, name = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
             if ok and not math.isfinite(float(z @ z)):
                 ok, name = False, f"{name} with a non-finite solution"
@@ -830,18 +848,26 @@ class TaskStack:
         self._note_active_bounds(z_prev, hard, targets, notes)
         return z_prev[:n], z_prev[n:] * self._force_unit, Status.SOLVED
 
-    def _note_active_bounds(self, z: np.ndarray, hard: _Hard, targets, notes: list[str]) -> None:
-        """Name the bounds that are active (zero slack) when a level's residual exceeds its unbounded optimum's.
+    def _note_active_bounds(self, z: np.ndarray, hard: _Hard, targets, notes: list[str], lam: float = 0.0) -> None:
+        """Name the bounds the solution sits on (zero slack) when a level's residual exceeds its unbounded one's.
 
         A level lost something to the bounds if its residual is worse than that of the analytic target (the
-        unbounded hierarchy, or the request itself for "qp-weighted"); the bounds named are the ones the solution
-        sits on (slack ≤ 1e-9 relative), not inferred from the residual.
+        unbounded hierarchy; for "qp-weighted", the weighted least squares without bounds); the bounds named are
+        the ones at zero slack (≤ 1e-9 relative), not inferred from the residual. Nothing is said when no bound is
+        at zero slack: a worse residual then comes from the damping, which has its own note (for "qp-weighted",
+        whose damping ``lam`` has no analytic counterpart, the note is written here).
         """
         n = self.n
+        weighted = targets is None
+        if weighted:  # qp-weighted: compare with the unbounded, undamped weighted least squares
+            A_all = np.vstack([lv.A for lv in self.levels])
+            b_all = np.concatenate([lv.b for lv in self.levels])
+            free_x = np.linalg.lstsq(A_all, b_all, rcond=None)[0]
+            targets = [free_x] * len(self.levels)
         lost = []
         for k, level in enumerate(self.levels):
             res = level.residual(z[:n])
-            free = 0.0 if targets is None else level.residual(targets[k])
+            free = level.residual(targets[k])
             if res > free + 1e-6 * (1.0 + float(np.abs(level.b / level.scale).max())):
                 lost.append(f"{level.name!r} residual {res:.3g} (unbounded {free:.3g})")
         if not lost:
@@ -868,8 +894,10 @@ class TaskStack:
                 if contact.active and at[start:stop].any():
                     active.append(f"friction/normal-force/CoP bounds of contact {contact.name!r}")
                 start = stop
-        what = "; ".join(active) if active else "no bound at zero slack (solver tolerance)"
-        notes.append(f"bounds active ({what}): " + ", ".join(lost))
+        if active:
+            notes.append(f"bounds active ({'; '.join(active)}): " + ", ".join(lost))
+        elif weighted:
+            notes.append(f"damped (λ = {lam:.3g}, the request exceeds ε·max_step or σ is small): " + ", ".join(lost))
 
     def _analytic_is_optimal(self, dyn, x: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool:
         """Whether the strict-priority solution ``x`` is the hierarchical QP's solution (see :meth:`_qp_solve`)."""
