@@ -15,7 +15,7 @@ terrain search over every plate (no bisection), the friction bound and semi-impl
 prints the largest differences of the next state and of the contact force over a run that crosses every plate,
 for the default tyre and a stiff (6e6 N/m) one.
 
-Run: ``python bench/plant_step.py [--rounds 30] [--check] [--no-compile-times]``.
+Run: ``python bench/plant_step.py [--rounds 300] [--check] [--no-compile-times]``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from wbc_twmm import RobotParams, load_robot
 from wbc_twmm.plant import Command, Plant
 from wbc_twmm.terrain import rough_floor
 
-_STEPS = 1000  # per timed block
+_BLOCK = 100  # calls per timed block: short, so that aba and the step see the same load
 
 
 def _rolling_plant(params: RobotParams | None = None) -> tuple[Plant, Command]:
@@ -57,7 +57,11 @@ def _per_call_us(function, calls: int) -> float:
 
 
 def timing(rounds: int) -> None:
-    """Print the median µs of aba, step and advance (per step), and their ratios to aba per round."""
+    """Print µs of aba, step and advance (per step) and their ratios to aba, from interleaved short blocks.
+
+    Each round times a block of each; the ratio is taken per round (median printed) and between the fastest
+    blocks (the least disturbed by other processes on a shared machine).
+    """
     plant, hold = _rolling_plant()
     model = plant.robot.model
     data = model.createData()
@@ -72,56 +76,78 @@ def timing(rounds: int) -> None:
     def advance() -> None:
         plant.advance(hold, 10)
 
-    for function, calls in ((aba, _STEPS), (step, _STEPS), (advance, _STEPS // 10)):  # warm-up
-        _per_call_us(function, calls)
-    samples: dict[str, list[float]] = {"aba": [], "step": [], "advance": []}
-    for _ in range(rounds):
-        samples["aba"].append(_per_call_us(aba, _STEPS))
-        samples["step"].append(_per_call_us(step, _STEPS))
-        samples["advance"].append(_per_call_us(advance, _STEPS // 10) / 10)
+    timed = {"aba": (aba, _BLOCK, 1), "step": (step, _BLOCK, 1), "advance": (advance, _BLOCK // 10, 10)}
+    samples: dict[str, list[float]] = {name: [] for name in timed}
+    for k in range(rounds + 10):  # the first 10 rounds warm up
+        for name, (function, calls, steps) in timed.items():
+            us = _per_call_us(function, calls) / steps
+            if k >= 10:
+                samples[name].append(us)
         if plant.q[plant.robot.joints["base_x"].idx_q] > 3.6:  # past the last plate: roll again from the start
             plant.reset(forward_speed=0.5, x=0.4)
-    aba_us = statistics.median(samples["aba"])
-    print(f"pin.aba (same model, no external force): median {aba_us:.2f} µs over {rounds} rounds of {_STEPS} calls")
+    aba_us = samples["aba"]
+    print(
+        f"pin.aba (same model, no external force): median {statistics.median(aba_us):.2f} µs, fastest block "
+        f"{min(aba_us):.2f} µs ({rounds} rounds of {_BLOCK} calls, interleaved with the plant)"
+    )
     for name, label in (("step", "Plant.step"), ("advance", "Plant.advance(·, 10), per step")):
-        ratios = [s / a for s, a in zip(samples[name], samples["aba"], strict=True)]
-        us = statistics.median(samples[name])
+        ratios = [s / a for s, a in zip(samples[name], aba_us, strict=True)]
         print(
-            f"{label}: median {us:.2f} µs = {statistics.median(ratios):.2f}x aba "
-            f"(ratio per round: min {min(ratios):.2f}, max {max(ratios):.2f})"
+            f"{label}: median {statistics.median(samples[name]):.2f} µs = {statistics.median(ratios):.2f}x aba "
+            f"(per-round ratio, quartiles {np.percentile(ratios, 25):.2f}-{np.percentile(ratios, 75):.2f}); "
+            f"fastest block {min(samples[name]):.2f} µs = {min(samples[name]) / min(aba_us):.2f}x aba's fastest"
         )
-    print(f"physics step {plant.dt * 1e3:.2f} ms -> real-time factor {plant.dt * 1e6 / us:.1f} (advance)")
+    factor = plant.dt * 1e6 / statistics.median(samples["advance"])
+    print(f"physics step {plant.dt * 1e3:.2f} ms: real-time factor {factor:.1f} (advance)")
 
 
 _FIRST_STEP = """
 import time
-t0 = time.perf_counter()
+clocks = (time.perf_counter, time.process_time)
+t0 = [c() for c in clocks]
+from numba import njit
 from wbc_twmm import load_robot
 from wbc_twmm.plant import Plant
 from wbc_twmm.terrain import rough_floor
 robot = load_robot()
-t1 = time.perf_counter()
+t1 = [c() for c in clocks]
+@njit(cache=True)
+def noop(x):
+    return x
+noop(1.0)  # numba's own first-use set-up (its compiler and target), paid once by any kernel in the process
+t2 = [c() for c in clocks]
 plant = Plant(robot, terrain=rough_floor())
 plant.step()
 plant.advance(None, 2)
 plant.truth()
-print(f"{time.perf_counter() - t1:.2f} {t1 - t0:.2f}")
+plant.terrain.contacts(0.6, 0.2, 0.2)
+t3 = [c() for c in clocks]
+print(*(b[k] - a[k] for a, b in ((t0, t1), (t1, t2), (t2, t3)) for k in range(2)))
 """
 
 
 def compile_times() -> None:
-    """Print the kernels' compile time (first process) and load time (second process), fresh numba cache."""
+    """Print the kernels' compile time (first process) and load time (second process), fresh numba cache.
+
+    Wall and CPU seconds: on a shared machine the wall time also counts other processes' load.
+    """
     with tempfile.TemporaryDirectory() as cache:
+        script = os.path.join(cache, "first_step.py")  # a file, so that its own function can be cached too
+        with open(script, "w") as f:
+            f.write(_FIRST_STEP)
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        seconds = []
+        runs = []
         for _ in range(2):
-            out = subprocess.run([sys.executable, "-c", _FIRST_STEP], env=env, capture_output=True, text=True)
+            out = subprocess.run([sys.executable, script], env=env, capture_output=True, text=True)
             if out.returncode != 0:
                 raise RuntimeError(out.stderr)
-            seconds.append([float(x) for x in out.stdout.split()])
+            wall_cpu = [float(x) for x in out.stdout.split()]
+            runs.append([f"{wall_cpu[i]:.2f} s ({wall_cpu[i + 1]:.2f} s CPU)" for i in (0, 2, 4)])
+    (_, init_1, kernels_1), (imports, init_2, kernels_2) = runs
+    print(f"plant kernels in a new process, empty numba cache: compiled in {kernels_1}")
     print(
-        f"first Plant + step in a new process: {seconds[0][0]:.2f} s compiling the kernels (empty cache), "
-        f"{seconds[1][0]:.2f} s loading them (second process); imports and model {seconds[1][1]:.2f} s"
+        f"second process: loaded from the cache in {kernels_2}, after numba's own first-use set-up {init_2} "
+        f"(once per process, shared by every kernel) and the imports with the model {imports}"
     )
 
 
@@ -251,7 +277,7 @@ def check() -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=30, help="timed rounds (aba, step, advance each)")
+    parser.add_argument("--rounds", type=int, default=300, help="timed rounds (a block of aba, step, advance each)")
     parser.add_argument("--check", action="store_true", help="compare with the reference step instead of timing")
     parser.add_argument("--no-compile-times", action="store_true", help="skip the compile/load measurement")
     args = parser.parse_args()

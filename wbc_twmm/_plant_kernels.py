@@ -16,8 +16,8 @@ with n = nv + 3 and k plates (``layout`` gives the offsets):
 - index = [ix, iz, iw, ib, a1, a2, a3]: velocity indices of base_x, base_z, wheel, body, arm1..3 (as floats);
 - work = [τ (nv) | θ̈m (3) | q̈ (nv) | F_x, F_z, slip, depth | features (k + 1, 6)]: the link-side generalised
   forces handed to ``aba``, the motor accelerations, the last link accelerations, the contact summary and a
-  scratch table of contact features (x, z, n_x, n_z, depth, normal force) per row;
-- plates (k, 3): x_start, x_end, thickness of each plate [m], sorted by x_start, non-overlapping.
+  scratch table of contact features, rows (x, z, n_x, n_z, depth, normal force);
+- plates (3·k): x_start, x_end, thickness of each plate [m], sorted by x_start, non-overlapping.
 
 ``wheel_force`` is the 6-vector of the wheel joint's external force (Pinocchio's ``Force.vector``, local frame),
 written in place.
@@ -81,7 +81,7 @@ def layout(nv: int, plates: int) -> tuple[int, int, int, int, int, int]:
 
 @njit(cache=True)
 def _views(buffer: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The buffer's state, params, index, work and plates (k, 3)."""
+    """The buffer's state, params, index, work and plates (flat triples)."""
     nv, plates = int(buffer[0]), int(buffer[1])
     state, params, index, work, plate, end = layout(nv, plates)
     return (
@@ -89,17 +89,17 @@ def _views(buffer: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
         buffer[params:index],
         buffer[index:work],
         buffer[work:plate],
-        buffer[plate:end].reshape((plates, 3)),
+        buffer[plate:end],
     )
 
 
 @njit(cache=True)
 def _first_start_above(plates: np.ndarray, x: float, strict: bool) -> int:
     """Binary search: the first plate whose start is >= x (``strict``: > x), as ``bisect_left``/``_right``."""
-    low, high = 0, plates.shape[0]
+    low, high = 0, plates.shape[0] // 3
     while low < high:
         mid = (low + high) // 2
-        start = plates[mid, 0]
+        start = plates[3 * mid]
         if start < x or (strict and start == x):
             low = mid + 1
         else:
@@ -108,51 +108,52 @@ def _first_start_above(plates: np.ndarray, x: float, strict: bool) -> int:
 
 
 @njit(cache=True)
-def terrain_features(plates: np.ndarray, cx: float, cz: float, radius: float, out: np.ndarray) -> int:
+def _put(out: np.ndarray, at: int, x: float, z: float, nx: float, nz: float, depth: float) -> None:
+    out[at], out[at + 1], out[at + 2], out[at + 3], out[at + 4] = x, z, nx, nz, depth
+
+
+@njit(cache=True)
+def terrain_features(plates: np.ndarray, cx: float, cz: float, radius: float, out: np.ndarray, stride: int) -> int:
     """Every terrain feature a circle penetrates, written as rows (x, z, n_x, n_z, depth) of ``out``; their count.
 
     The surface and the Voronoi rule are :meth:`wbc_twmm.terrain.Terrain.contacts`'s: the floor z = 0 and, per
     plate, left face, top and right face; a plate's top corners are convex features of their own; a feature
-    counts only where the centre lies in its region, so a corner and its segment never both push. ``out`` needs
-    ``plates + 1`` rows of at least 5 columns.
+    counts only where the centre lies in its region, so a corner and its segment never both push. ``plates`` is
+    the flat (x_start, x_end, thickness) triples; ``out`` is flat, rows of ``stride`` >= 5 entries, room for
+    ``plates + 1`` rows.
     """
     count = 0
     first = max(_first_start_above(plates, cx - radius, False) - 1, 0)
     last = _first_start_above(plates, cx + radius, True)
     on_plate = False
     for i in range(first, last):
-        a, b, h = plates[i, 0], plates[i, 1], plates[i, 2]
+        a, b, h = plates[3 * i], plates[3 * i + 1], plates[3 * i + 2]
+        at = count * stride
         if a < cx < b:  # above the plate top
             on_plate = True
             if h < cz < h + radius:
-                out[count, 0], out[count, 1], out[count, 2], out[count, 3] = cx, h, 0.0, 1.0
-                out[count, 4] = radius - (cz - h)
+                _put(out, at, cx, h, 0.0, 1.0, radius - (cz - h))
                 count += 1
         elif cx <= a and cx > a - radius:  # left of the plate: its left face or top-left corner
             if cz >= h:
                 dist = math.hypot(a - cx, cz - h)
                 if 0.0 < dist < radius:
-                    out[count, 0], out[count, 1], out[count, 2], out[count, 3] = a, h, (cx - a) / dist, (cz - h) / dist
-                    out[count, 4] = radius - dist
+                    _put(out, at, a, h, (cx - a) / dist, (cz - h) / dist, radius - dist)
                     count += 1
             elif cz > 0.0:
-                out[count, 0], out[count, 1], out[count, 2], out[count, 3] = a, cz, -1.0, 0.0
-                out[count, 4] = radius - (a - cx)
+                _put(out, at, a, cz, -1.0, 0.0, radius - (a - cx))
                 count += 1
         elif cx >= b and cx < b + radius:  # right of the plate: its right face or top-right corner
             if cz >= h:
                 dist = math.hypot(cx - b, cz - h)
                 if 0.0 < dist < radius:
-                    out[count, 0], out[count, 1], out[count, 2], out[count, 3] = b, h, (cx - b) / dist, (cz - h) / dist
-                    out[count, 4] = radius - dist
+                    _put(out, at, b, h, (cx - b) / dist, (cz - h) / dist, radius - dist)
                     count += 1
             elif cz > 0.0:
-                out[count, 0], out[count, 1], out[count, 2], out[count, 3] = b, cz, 1.0, 0.0
-                out[count, 4] = radius - (cx - b)
+                _put(out, at, b, cz, 1.0, 0.0, radius - (cx - b))
                 count += 1
     if not on_plate and 0.0 < cz < radius:
-        out[count, 0], out[count, 1], out[count, 2], out[count, 3] = cx, 0.0, 0.0, 1.0
-        out[count, 4] = radius - cz
+        _put(out, count * stride, cx, 0.0, 0.0, 1.0, radius - cz)
         count += 1
     return count
 
@@ -190,25 +191,27 @@ def _contact(
     cx, cz = q[ix], radius + q[iz]
     vx, vz, omega = v[ix], v[iz], v[iw]
     summary = 2 * nv + 3
-    features = work[summary + W_CONTACT :].reshape((-1, FEATURE))
-    count = terrain_features(plates, cx, cz, radius, features)
+    features = work[summary + W_CONTACT :]  # rows of FEATURE entries
+    count = terrain_features(plates, cx, cz, radius, features, FEATURE)
     pushing = 0
     for j in range(count):  # first pass: normal forces, F_n = k·δ + c·δ̇ (kept where positive)
-        rx, rz = features[j, 0] - cx, features[j, 1] - cz  # from the wheel centre to the contact point
-        nx, nz = features[j, 2], features[j, 3]
-        normal = k * features[j, 4] - c_n * ((vx + omega * rz) * nx + (vz - omega * rx) * nz)
-        features[j, 5] = normal
+        at = FEATURE * j
+        rx, rz = features[at] - cx, features[at + 1] - cz  # from the wheel centre to the contact point
+        nx, nz = features[at + 2], features[at + 3]
+        normal = k * features[at + 4] - c_n * ((vx + omega * rz) * nx + (vz - omega * rx) * nz)
+        features[at + 5] = normal
         if normal > 0.0:
             pushing += 1
     # the friction bound shared by the pushing contacts (plant.py: friction cannot overshoot zero slip)
     bound = params[P_RIM_MASS] / (max(pushing, 1) * h)
     fx = fz = moment = slip_weighted = depth_max = 0.0
     for j in range(count):
-        normal = features[j, 5]
+        at = FEATURE * j
+        normal = features[at + 5]
         if normal <= 0.0:
             continue
-        px, pz, nx, nz = features[j, 0], features[j, 1], features[j, 2], features[j, 3]
-        rx, rz = px - cx, pz - cz
+        nx, nz = features[at + 2], features[at + 3]
+        rx, rz = features[at] - cx, features[at + 1] - cz
         # velocity of the wheel's material point at the contact: v_centre + ω ŷ × r
         ux, uz = vx + omega * rz, vz - omega * rx
         slip = ux * nz - uz * nx  # along the tangent (n_z, −n_x), +x on a flat floor
@@ -218,7 +221,7 @@ def _contact(
         fz += gz
         moment += rz * gx - rx * gz  # y component of r × F
         slip_weighted += slip * normal
-        depth_max = max(depth_max, features[j, 4])
+        depth_max = max(depth_max, features[at + 4])
     # The force acts at the wheel joint's origin (the axle), expressed in the wheel's rotating frame.
     angle = q[iw]
     cos, sin = math.cos(angle), math.sin(angle)

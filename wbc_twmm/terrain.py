@@ -102,7 +102,7 @@ class Terrain:
             radius: circle radius [m].
         """
         rows = np.empty((len(self.plates) + 1, 5))
-        count = terrain_features(self.plate_array, float(cx), float(cz), float(radius), rows)
+        count = terrain_features(self.plate_array.ravel(), float(cx), float(cz), float(radius), rows.ravel(), 5)
         return [ContactPoint(*row) for row in rows[:count].tolist()]
 
 
