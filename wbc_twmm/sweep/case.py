@@ -18,6 +18,7 @@ from dataclasses import replace
 from ..balance import DriveProfile
 from ..certificate import UnstableGainsWarning
 from ..gains import Gains, designed
+from ..logs import RunLog
 from ..model import load_robot
 from ..params import PRESETS, RobotParams
 from ..plant import Plant, SensorParams
@@ -116,32 +117,42 @@ def push(case: Mapping) -> Callable[[Plant, object], None] | None:
     return on_tick
 
 
+def simulate_case(case: Mapping) -> RunLog:
+    """The log of one case: ``scenarios.rough_floor`` with the case's floor, plant, gains, sensors, drive, push.
+
+    ``scenario = "standing"`` is the same run with a drive of zero distance. Gains other than the default are
+    checked by the closed-loop certificate first (an :class:`~wbc_twmm.certificate.UnstableGainsWarning` if unstable).
+    """
+    drive = DriveProfile(distance=0.0) if case["scenario"] == "standing" else DriveProfile()
+    return rough_floor(
+        rrc=case["rrc"],
+        plates=terrain(case),
+        plant_params=plant_params(case),
+        method=case["method"],
+        duration=case["duration"],
+        gains=gains(case),
+        sensors=sensors(case),
+        drive=drive,
+        on_tick=push(case),
+    )
+
+
 def run_case(case: Mapping) -> dict:
-    """Run one case and reduce its log to a row (never raises).
+    """Run one case (:func:`simulate_case`) and reduce its log to a row; never raises.
 
     Returns:
         ``{"status", "error", "metrics", "elapsed", "worker", "warnings"}``: ``status`` is the run's
         (``completed``, ``fell``, ``nonfinite``, ``sensor_fault``) or ``error`` (then ``error`` holds the
         exception's last traceback line and ``metrics`` is empty); ``metrics`` is
-        :func:`~wbc_twmm.scenarios.metrics` plus ``t_end`` and ``status_detail``; ``elapsed`` the wall time [s].
+        :func:`~wbc_twmm.scenarios.metrics` plus ``t_end`` and ``status_detail``; ``elapsed`` the wall time [s];
+        ``warnings`` the first lines of the certificate's warnings.
     """
     start = time.perf_counter()
     worker = f"{platform.node()}:{os.getpid()}"
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UnstableGainsWarning)
-            drive = DriveProfile(distance=0.0) if case["scenario"] == "standing" else DriveProfile()
-            log = rough_floor(
-                rrc=case["rrc"],
-                plates=terrain(case),
-                plant_params=plant_params(case),
-                method=case["method"],
-                duration=case["duration"],
-                gains=gains(case),
-                sensors=sensors(case),
-                drive=drive,
-                on_tick=push(case),
-            )
+            log = simulate_case(case)
             row_metrics = run_metrics(log)
         status, error = log.status, ""
     except Exception as err:  # a case that fails is a row, not a crash of the sweep
