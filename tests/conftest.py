@@ -1,9 +1,38 @@
-"""Fixtures shared by the task and stack tests."""
+"""Fixtures shared by the tests: the robots, and the heavy closed-loop runs, each simulated once per test session.
+
+Under pytest-xdist every worker is its own process, so a session-scoped fixture alone would simulate each run once
+per worker. :class:`SharedRuns` keeps each run on disk in the session's temporary folder (shared by the workers),
+behind a lock per run: the first test that needs a run simulates it, every other test (in any worker) reads it.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+from collections.abc import Callable
+from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
 from wbc_twmm import load_robot
+from wbc_twmm.logs import RunLog
+from wbc_twmm.params import RobotParams, heavier, longer
+from wbc_twmm.scenarios import metrics, rough_floor
 from wbc_twmm.tasks import load_panda
+from wbc_twmm.terrain import random_rough_floor
+
+PLANTS = {"nominal": RobotParams, "heavier": heavier, "longer": longer}
+"""The paper's three plants (Table VII and Section VI's variants); the controller keeps the nominal model."""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers",
+        "robustness: a case outside what the design guarantees (e.g. a plant the certificate calls unstable "
+        "without RRC), checked in simulation only",
+    )
 
 
 @pytest.fixture(scope="module")
@@ -16,3 +45,86 @@ def robot():
 def panda():
     """The Panda of example-robot-data."""
     return load_panda()
+
+
+class SharedRuns:
+    """Named results computed once per test session, whichever xdist worker asks first, and kept on disk."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self._logs: dict[str, RunLog] = {}
+        self._metrics: dict[str, dict] = {}
+
+    @contextmanager
+    def _locked(self, name: str):
+        with open(self.folder / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file is closed
+            yield
+
+    def directory(self, name: str, produce: Callable[[Path], None]) -> Path:
+        """A folder that ``produce(folder)`` filled, once per session (a failed attempt is redone by the next)."""
+        target, complete = self.folder / name, self.folder / f"{name}.complete"
+        with self._locked(name):
+            if not complete.exists():
+                shutil.rmtree(target, ignore_errors=True)
+                target.mkdir()
+                produce(target)
+                complete.touch()
+        return target
+
+    def log(self, name: str, simulate: Callable[[], RunLog]) -> RunLog:
+        """The run ``simulate()`` returns, simulated once per session and read back from disk elsewhere."""
+        if name not in self._logs:
+            folder = self.directory(name, lambda out: simulate().save(out / "run"))
+            self._logs[name] = RunLog.load(folder / "run")
+        return self._logs[name]
+
+    def metrics(self, name: str, simulate: Callable[[], RunLog]) -> dict:
+        """:func:`wbc_twmm.scenarios.metrics` of :meth:`log`, computed once per worker."""
+        if name not in self._metrics:
+            self._metrics[name] = metrics(self.log(name, simulate))
+        return self._metrics[name]
+
+
+@pytest.fixture(scope="session")
+def shared_runs(tmp_path_factory: pytest.TempPathFactory) -> SharedRuns:
+    """The session's :class:`SharedRuns` (in the folder all xdist workers of this session share)."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    folder = root / "shared_runs"
+    folder.mkdir(exist_ok=True)
+    return SharedRuns(folder)
+
+
+@pytest.fixture(scope="session")
+def runs(shared_runs: SharedRuns) -> Callable[[str, bool], RunLog]:
+    """``runs(plant, rrc)``: the 16 s rough-floor run (Section VII) of plant ``nominal``, ``heavier`` or ``longer``."""
+
+    def get(plant: str, rrc: bool) -> RunLog:
+        return shared_runs.log(
+            f"rough_floor-{plant}-rrc{int(rrc)}", lambda: rough_floor(rrc, plant_params=PLANTS[plant]())
+        )
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def run_metrics(shared_runs: SharedRuns) -> Callable[[str, bool], dict]:
+    """``run_metrics(plant, rrc)``: :func:`~wbc_twmm.scenarios.metrics` of ``runs(plant, rrc)``."""
+
+    def get(plant: str, rrc: bool) -> dict:
+        return shared_runs.metrics(
+            f"rough_floor-{plant}-rrc{int(rrc)}", lambda: rough_floor(rrc, plant_params=PLANTS[plant]())
+        )
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def floor_runs(shared_runs: SharedRuns) -> Callable[[int, bool], RunLog]:
+    """``floor_runs(seed, rrc)``: the 16 s run of the nominal robot on ``random_rough_floor(seed)``."""
+
+    def get(seed: int, rrc: bool) -> RunLog:
+        return shared_runs.log(f"random_floor{seed}-rrc{int(rrc)}", lambda: rough_floor(rrc, random_rough_floor(seed)))
+
+    return get

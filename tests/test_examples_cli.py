@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import shutil
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.signal import butter, sosfiltfilt
 
 from wbc_twmm import cli, report
 from wbc_twmm.logs import REQUIRED_KEYS, RunLog
@@ -44,15 +46,28 @@ def documented_array_keys() -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
-    out = tmp_path_factory.mktemp("rough_floor")
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "rough_floor.py"), "--out", str(out), "--duration", "3"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    return out, done
+def study(shared_runs) -> tuple[Path, subprocess.CompletedProcess]:
+    """The example's 3 s study, run once per session (all xdist workers read the same folder)."""
+
+    def run_example(folder: Path) -> None:
+        done = subprocess.run(
+            [
+                sys.executable,
+                str(ROOT / "examples" / "rough_floor.py"),
+                "--out",
+                str(folder / "out"),
+                "--duration",
+                "3",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        (folder / "process.json").write_text(json.dumps([done.args, done.returncode, done.stdout, done.stderr]))
+
+    folder = shared_runs.directory("rough_floor_example", run_example)
+    args, returncode, stdout, stderr = json.loads((folder / "process.json").read_text())
+    return folder / "out", subprocess.CompletedProcess(args, returncode, stdout, stderr)
 
 
 def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
@@ -120,9 +135,45 @@ def test_summary_and_table_agree_with_the_logs(study):
         assert label in done.stdout
     status_row = next(line for line in done.stdout.splitlines() if line.startswith("status"))
     assert status_row.split()[1:] == [summary["runs"]["with_rrc"]["status"], summary["runs"]["without_rrc"]["status"]]
-    vx_with, vx_without = summary["runs"]["with_rrc"]["vibration_x"], summary["runs"]["without_rrc"]["vibration_x"]
-    assert summary["vibration_reduction_percent"]["x"] == pytest.approx(100 * (vx_without - vx_with) / vx_without)
+    # The vibration recomputed from the logs: the COG error through a 2nd-order Butterworth high-pass at 1 Hz,
+    # zero phase (scipy, written here), RMS per axis; and the reductions from those numbers.
+    vibration = {}
+    for stem in ("with_rrc", "without_rrc"):
+        log = RunLog.load(out / stem)
+        sos = butter(2, 1.0, "highpass", fs=1.0 / np.median(np.diff(log["t"])), output="sos")
+        filtered = sosfiltfilt(sos, log["cog"] - log["cog_cmd"], axis=0)
+        vibration[stem] = np.sqrt(np.mean(filtered**2, axis=0))
+        run = summary["runs"][stem]
+        assert (run["vibration_x"], run["vibration_z"]) == pytest.approx(tuple(vibration[stem]), rel=1e-9)
+    expected = 100.0 * (1.0 - vibration["with_rrc"] / vibration["without_rrc"])
+    reduction = summary["vibration_reduction_percent"]
+    assert (reduction["x"], reduction["z"]) == pytest.approx(tuple(expected), rel=1e-9)
     assert summary["arrival_not_slower"] in (True, False, None)
+
+
+def _made_up(vibration_x: float, vibration_z: float, arrival: float) -> dict:
+    return {"vibration_x": vibration_x, "vibration_z": vibration_z, "arrival_time": arrival}
+
+
+@pytest.mark.parametrize(
+    ("with_rrc", "without_rrc", "x", "z", "not_slower"),
+    [
+        (_made_up(1.0, 2.0, 10.0), _made_up(4.0, 4.0, 12.0), 75.0, 50.0, True),
+        (_made_up(3.0, 2.0, 10.5), _made_up(2.0, 4.0, 10.0), -50.0, 50.0, False),  # worse in x, later
+        (_made_up(1.0, 1.0, 10.0), _made_up(2.0, 2.0, 10.0), 50.0, 50.0, True),  # arriving together is not slower
+        (_made_up(1.0, 1.0, math.nan), _made_up(2.0, 2.0, 10.0), 50.0, 50.0, False),  # only the baseline arrives
+        (_made_up(1.0, 1.0, 10.0), _made_up(2.0, 2.0, math.nan), 50.0, 50.0, True),  # only RRC arrives
+        (_made_up(1.0, 1.0, math.nan), _made_up(2.0, 2.0, math.nan), 50.0, 50.0, None),  # neither arrives
+        (_made_up(1.0, 0.0, 10.0), _made_up(0.0, 0.0, 10.0), math.nan, math.nan, True),  # nothing to reduce
+    ],
+)
+def test_compare_rrc_on_made_up_metrics(with_rrc, without_rrc, x, z, not_slower):
+    """Reductions 100·(1 − with/without) and the arrival verdict, hand-computed for made-up inputs."""
+    result = report.compare_rrc(with_rrc, without_rrc)
+    got = result["vibration_reduction_percent"]
+    for value, expected in ((got["x"], x), (got["z"], z)):
+        assert math.isnan(value) if math.isnan(expected) else value == pytest.approx(expected, rel=1e-12)
+    assert result["arrival_not_slower"] is not_slower
 
 
 def test_replay_is_self_contained_html(study):
