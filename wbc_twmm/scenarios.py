@@ -15,6 +15,7 @@ from scipy.signal import butter, sosfiltfilt
 from .balance import DriveProfile
 from .certificate import closed_loop_eigenvalues, warn_if_unstable
 from .controller import WholeBodyController
+from .enhanced import EnhancedController, enhanced_gains
 from .gains import Gains
 from .logs import RunLog
 from .model import load_robot
@@ -32,6 +33,9 @@ PAPER_LINES = {
 }
 """Line number of Figs 11-12 -> (label, plant parameters, rrc)."""
 
+DESIGNS = ("paper", "enhanced")
+"""Controllers :func:`rough_floor` runs: the paper's, and the one of ``docs/enhanced.md``."""
+
 ROUGH_FLOOR_DURATION = 16.0
 """Simulated time of the rough-floor run [s]: 1 s standing, the 8 s drive, 7 s to arrive and settle."""
 
@@ -48,6 +52,7 @@ def rough_floor(
     nominal_params: RobotParams | None = None,
     progress: bool | str = False,
     on_tick=None,
+    design: str = "paper",
 ) -> RunLog:
     """The rough-floor experiment (Section VII): drive 3.8 m over iron plates while balancing.
 
@@ -66,25 +71,40 @@ def rough_floor(
         drive: the drive profile (3.8 m in 8 s from t = 1 s by default).
         progress: show a progress bar (a string is its label).
         on_tick: callback per control tick, e.g. a live viewer.
+        design: ``"paper"`` (the paper's controller, :class:`~wbc_twmm.controller.WholeBodyController`) or
+            ``"enhanced"`` (:class:`~wbc_twmm.enhanced.EnhancedController` with
+            :func:`~wbc_twmm.enhanced.enhanced_gains` unless ``gains`` are given; ``method`` is then ignored;
+            ``docs/enhanced.md``).
+
+    Raises:
+        ValueError: an unknown design.
     """
+    if design not in DESIGNS:
+        raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
     terrain = plates if isinstance(plates, Terrain) else (default_rough_floor() if plates is None else Terrain(plates))
     plant = Plant(load_robot(plant_params), terrain=terrain, sensors=sensors)
     nominal_robot = load_robot(nominal_params)
+    profile = DriveProfile() if drive is None else drive
+    if design == "enhanced":
+
+        def make(drive_profile: DriveProfile | None) -> EnhancedController:
+            chosen = enhanced_gains(nominal_robot) if gains is None else gains
+            return EnhancedController(nominal_robot, chosen, rrc=rrc, drive=drive_profile)
+    else:
+
+        def make(drive_profile: DriveProfile | None) -> WholeBodyController:
+            return WholeBodyController(nominal_robot, gains, rrc=rrc, method=method, drive=drive_profile)
+
     if gains is not None:
-        certificate = closed_loop_eigenvalues(
-            lambda _: WholeBodyController(nominal_robot, gains, rrc=rrc), load_robot(plant_params)
-        )
-        warn_if_unstable(certificate, "rough_floor gains")
-    controller = WholeBodyController(
-        nominal_robot, gains, rrc=rrc, method=method, drive=DriveProfile() if drive is None else drive
-    )
+        warn_if_unstable(closed_loop_eigenvalues(lambda _: make(None), load_robot(plant_params)), "rough_floor gains")
+    controller = make(profile)
     return simulate(
         plant,
         controller,
         duration,
         progress=progress,
         on_tick=on_tick,
-        metadata={"scenario": "rough_floor"},
+        metadata={"scenario": "rough_floor", "design": design},
     )
 
 

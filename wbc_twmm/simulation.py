@@ -17,6 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .controller import SensorFault, WholeBodyController
+from .enhanced import EnhancedController
 from .logs import RunLog
 from .plant import Command, Plant
 
@@ -181,8 +182,10 @@ def simulate(
     """
     if not isinstance(plant, Plant):
         raise TypeError(f"simulate: plant must be a Plant, got {type(plant).__name__}")
-    if not isinstance(controller, WholeBodyController):
-        raise TypeError(f"simulate: controller must be a WholeBodyController, got {type(controller).__name__}")
+    if not isinstance(controller, (WholeBodyController, EnhancedController)):
+        raise TypeError(
+            f"simulate: controller must be a WholeBodyController or EnhancedController, got {type(controller).__name__}"
+        )
     _require_number("duration", duration)
     _require_number("fall_limit", fall_limit)
     if not (math.isfinite(fall_limit) and fall_limit > 0.0):

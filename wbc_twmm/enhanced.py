@@ -1,0 +1,285 @@
+"""A controller beyond the paper (issue #17): the balance loop designed from the whole model, RRC per joint.
+
+:class:`EnhancedController` reads only the sensors (encoders, gyro, inclinometer, currents), like
+:class:`~wbc_twmm.controller.WholeBodyController`, and offers the same interface (``update``, ``gains``,
+``method``, ``rrc``, ``robot``, ``drive``, ``last``, ``state_vector``/``load_state_vector``,
+``reset_wheel_command``), so that :func:`~wbc_twmm.simulation.simulate` and
+:func:`~wbc_twmm.certificate.closed_loop_eigenvalues` run it as they run the paper's controller. It is built from
+the same public pieces (observers, :class:`~wbc_twmm.tasks.CoMTask`, :class:`~wbc_twmm.tasks.ResonanceRatioTask`,
+:class:`~wbc_twmm.stack.TaskStack`, :class:`~wbc_twmm.balance.WheelStabiliser`), and has two structural options
+that the paper's controller lacks, both measured (``docs/enhanced.md``):
+
+- ``cog_joints="arm"``: the COG task (eq 33) solved over the arm joints alone. The paper's stack (eq 31) solves it
+  over (θ̈0..θ̈3), but θ̈0's row is never realised (the body is passive) and with W = the mass-matrix diagonal most
+  of a COG correction lands on θ0. Here θ0 is a measured coordinate: its rate enters the COG's velocity and its
+  acceleration, the gyro's pseudo-derivative, is fed forward, J_a·q̈_a = ẍ_ref − J_0·θ̈0
+  (``body_acceleration_feedforward``). ``"body+arm"`` (the default) keeps eq 31's stack.
+- ``link_side=True``: the link angles estimated as θm − (τint + τ̂reac)/K, τint + τ̂reac being the RTOB's estimate
+  of the whole spring torque (eq 24-25), so that the COG task tracks the link-side COG (issue item 1); their rates
+  are the motor rates less the deflection's pseudo-derivative at ``deflection_rate_cutoff``. ``False`` (default):
+  the static deflection τint/K only, as the paper's controller.
+
+What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 4 rad/s
+(``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of
+:mod:`wbc_twmm.bound`) and K_r per joint from eq 20. The numbers, and why the structural options are off by default
+(the arm-only task arrives later, the link-side COG rings more), are in ``docs/enhanced.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+
+from .balance import (
+    DriveProfile,
+    WheelStabiliser,
+    cog_lean_per_acceleration,
+    interaction_coefficients,
+    wheel_motor_inertia,
+)
+from .controller import ControllerState, _sensor_floats
+from .gains import Gains, designed
+from .model import BODY_ARM_JOINTS, TwmmRobot
+from .observers import DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
+from .params import ARM_JOINTS
+from .plant import Command, Measurement
+from .stack import TaskStack
+from .tasks import CoMTask, Configuration, ResonanceRatioTask
+from .tasks.joints import as_slice
+
+METHODS = ("nullspace", "paper")
+"""How the arm's null space takes the RRC reference: projected (eq 29) or added (eq 31)."""
+
+DEFAULT_BODY_ACCELERATION_CUTOFF = 200.0
+"""Cutoff of the gyro's pseudo-derivative θ̈0 [rad/s]."""
+
+_STANDING = (0.0, 0.0, 0.0, 0.0)
+
+BODY_DAMPING_HF = 60.0
+"""K_vd,hf [1/s] of :func:`enhanced_gains` (above ``Gains.kvd_hf_corner`` = 4 rad/s; ``docs/enhanced.md``)."""
+
+REACTION_GAIN_CAP = 60.0
+"""Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, which rings (``docs/enhanced.md``)."""
+
+
+def enhanced_gains(robot: TwmmRobot) -> Gains:
+    """The gains of the enhanced design: :func:`~wbc_twmm.gains.designed` with two changes.
+
+    - Body damping above ω_c = 4 rad/s, K_vd + K_vd,hf·s/(s + ω_c) with K_vd,hf = :data:`BODY_DAMPING_HF` (eq 40's
+      damping where plate edges shake the body; the slow drive loop keeps its design).
+    - RRC per joint by eq 20, K_r,k = 4/M_a,k with M_a,k the link-side inertia M_kk at the nominal pose (15.8, 37.8
+      and 247 → capped at :data:`REACTION_GAIN_CAP`), instead of Table VI's 10.4 on every joint.
+    """
+    pose = np.array([0.0, *robot.params.nominal_arm_pose])
+    inertia = robot.mass_matrix_diagonal(pose)[1:]
+    kr = tuple(float(min(4.0 / m, REACTION_GAIN_CAP)) for m in inertia)
+    return replace(designed(robot), kvd_hf=BODY_DAMPING_HF, kr=kr)
+
+
+class EnhancedController:
+    """Balancing, COG tracking and RRC from the sensors, with the structural options of the module docstring.
+
+    Args:
+        robot: the nominal model.
+        gains: gains (:func:`enhanced_gains` by default).
+        rrc: feed the reaction torques back (eq 37); ``False`` zeroes K_r.
+        method: how the RRC reference enters: ``"paper"`` (eq 31, added; default) or ``"nullspace"`` (eq 29,
+            projected).
+        drive: the drive profile; ``None`` to stand still.
+        link_side: the COG from the link-side angle estimate (module docstring).
+        body_acceleration_feedforward: with ``cog_joints="arm"``, feed J_0·θ̈0 forward in the COG task.
+        body_acceleration_cutoff: cutoff of the gyro's pseudo-derivative [rad/s].
+        deflection_rate_cutoff: cutoff of the deflection's pseudo-derivative with ``link_side`` [rad/s].
+        cog_joints: ``"body+arm"`` (eq 31's stack over θ0..θ3) or ``"arm"``.
+
+    Raises:
+        ValueError: an unknown method or ``cog_joints``, bad gains, or gains with the body-angle estimator
+            (this controller reads the inclinometer as an angle sensor).
+    """
+
+    def __init__(
+        self,
+        robot: TwmmRobot,
+        gains: Gains | None = None,
+        *,
+        rrc: bool = True,
+        method: str = "paper",
+        drive: DriveProfile | None = None,
+        link_side: bool = False,
+        body_acceleration_feedforward: bool = True,
+        body_acceleration_cutoff: float = DEFAULT_BODY_ACCELERATION_CUTOFF,
+        deflection_rate_cutoff: float = 50.0,
+        cog_joints: str = "body+arm",
+    ) -> None:
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        p = robot.params
+        gains = enhanced_gains(robot) if gains is None else gains
+        if gains.body_angle_crossover > 0.0:
+            raise ValueError("Gains.body_angle_crossover: the enhanced controller reads an ideal inclinometer (0)")
+        self.gains = gains if rrc else gains.without_rrc()
+        self.robot, self.rrc, self.method, self.drive = robot, rrc, method, drive
+        self.link_side, self.feedforward = bool(link_side), bool(body_acceleration_feedforward)
+        g, ts = self.gains, self.gains.period
+        nominal = np.array([0.0, *p.nominal_arm_pose])
+        self.arm_posture = nominal[1:]
+        self.cog_command = robot.cog(nominal)
+        self._arm_inertia = np.array([a.rotor_inertia for a in p.arm])
+        self._arm_kt = np.array([a.torque_constant for a in p.arm])
+        self._stiffness = np.array([a.stiffness for a in p.arm])
+        self._arm_limit = np.array([a.current_limit for a in p.arm])
+        self._wheel_inertia = wheel_motor_inertia(robot, nominal)
+        self._wheel_kt = p.wheel_motor.torque_constant
+        self._wheel_limit = p.wheel_motor.current_limit
+        self._radius = robot.rolling_radius
+        self._arm_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=3)
+        self._deflection_rate = PseudoDifferentiator(deflection_rate_cutoff, ts, size=3)
+        self._wheel_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=1)
+        self._body_acc = PseudoDifferentiator(body_acceleration_cutoff, ts, size=1)
+        self._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
+        self._rtob = ReactionTorqueObserver.for_arm(p, g.rtob_cutoff, ts)
+        self._wheel_dob = DisturbanceObserver(self._wheel_inertia, self._wheel_kt, g.dob_cutoff, ts)
+        self._lean = cog_lean_per_acceleration(robot, nominal)
+        self._wheel = WheelStabiliser(
+            g, self._radius, interaction_coefficients(robot, nominal), self._lean / self.cog_command[1]
+        )
+        model = robot.model
+        self._config = Configuration(model)
+        self._cog_task = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
+        self._cog_task.set_target(self.cog_command)
+        if cog_joints not in ("arm", "body+arm"):
+            raise ValueError(f"cog_joints must be 'arm' or 'body+arm', got {cog_joints!r}")
+        self.cog_joints = cog_joints
+        with_body = cog_joints == "body+arm"
+        self._rrc_task = ResonanceRatioTask(
+            model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",) if with_body else ()
+        )
+        self._rrc_task.set_target(self.arm_posture)
+        self._stack = TaskStack(
+            model,
+            [self._cog_task, self._rrc_task],
+            method=method,
+            joints=BODY_ARM_JOINTS if with_body else ARM_JOINTS,
+            weights=np.array(g.weights if with_body else g.weights[1:]),
+        )
+        self._arm_rows = slice(1, 4) if with_body else slice(0, 3)
+        self._q = pin.neutral(model)
+        self._v = np.zeros(model.nv)
+        self._q_cols, self._v_cols = as_slice(robot.q_body_arm), as_slice(robot.v_body_arm)
+        self._q_arm, self._v_arm = as_slice(robot.q_body_arm[1:]), as_slice(robot.v_arm)
+        self._body_v = int(robot.v_body_arm[0])
+        self._nle_data = model.createData()
+        self._calibration = np.zeros(3)
+        self._started = False
+        self.last: ControllerState | None = None
+
+    # -- one tick --------------------------------------------------------------------------------------------
+    def update(self, m: Measurement) -> Command:
+        """One control tick: the motor currents for the next period.
+
+        Raises:
+            SensorFault: a non-finite sensor value.
+        """
+        angles, currents = _sensor_floats(m)
+        drive = _STANDING if self.drive is None else self.drive.sample(m.t)
+        theta0, rate0 = m.body_angle, m.body_rate
+        motor_rate = self._arm_rate.update_floats(angles)
+        wheel_motor_rate = self._wheel_rate.update_floats([m.wheel_angle])[0]
+        body_acc = self._body_acc.update_floats([rate0])[0]
+        wheel_rate, wheel_angle = wheel_motor_rate + rate0, m.wheel_angle + theta0
+        g = self.gains
+        if g.kpa != 0.0 or g.kia != 0.0:
+            drive = self._wheel.demand(wheel_angle, wheel_rate, drive)
+        tau_int = self._interactive_torque(theta0, rate0, angles, motor_rate)
+        if not self._started:
+            self._start(m, tau_int)
+        tau_dis = self._arm_dob.update_floats(currents, motor_rate)
+        tau_reac = np.array(self._rtob.update_floats(currents, motor_rate, tau_int.tolist()))
+        spring = tau_int + tau_reac if self.link_side else tau_int
+        deflection = spring / self._stiffness
+        link = np.asarray(angles) - deflection
+        link_rate = np.asarray(motor_rate) - self._deflection_rate.update_floats(deflection.tolist())
+        q, v = self._q, self._v
+        q[self._q_cols] = (theta0, *link)
+        v[self._v_cols] = (rate0, *link_rate)
+        self._config.update(q, v)
+        cog_target = self._set_cog_target(drive, body_acc)
+        self._rrc_task.set_reaction_torque(tau_reac)
+        solution = self._stack.solve(self._config)
+        arm_acc = solution.qdd_joints[self._arm_rows].tolist()
+        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, arm_acc)
+        wheel_dis = self._wheel_dob.update_floats([m.wheel_current], [wheel_motor_rate])[0]
+        arm_current = np.clip((self._arm_inertia * arm_acc + tau_dis) / self._arm_kt, -self._arm_limit, self._arm_limit)
+        wheel_current = min(
+            max((self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt, -self._wheel_limit), self._wheel_limit
+        )
+        self.last = ControllerState(
+            cog_measured=self._cog_task.position.copy(),
+            cog_command=cog_target,
+            tau_reac=tau_reac,
+            qdd_ref=np.array([body_acc, *arm_acc]),
+            wheel_acc_ref=wheel_acc,
+            x_cmd=drive[0],
+            x_wheel=self._radius * wheel_angle,
+            stack_status=solution.status.value,
+        )
+        return Command(arm_current, wheel_current)
+
+    def _interactive_torque(self, theta0: float, rate0: float, angles: list[float], rate: list[float]) -> np.ndarray:
+        """τint at the motor angles (eq 24's known torque, nominal rigid model) plus the start-up calibration."""
+        q, v = self._q, self._v
+        q[self._q_cols] = (theta0, *angles)
+        v[self._v_cols] = (rate0, *rate)
+        return pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self._v_arm] + self._calibration
+
+    def _set_cog_target(self, drive: tuple[float, float, float, float], body_acc: float) -> np.ndarray:
+        """COG command led by the drive's acceleration (as the paper's controller), and −J_0·θ̈0 fed forward."""
+        lean = self._lean
+        target = np.array((self.cog_command[0] + lean * drive[2], self.cog_command[1]))
+        rate = np.array((lean * drive[3], 0.0))
+        feedforward = None
+        if self.feedforward and self.cog_joints == "arm":
+            feedforward = -self._cog_task.jacobian[:, self._body_v] * body_acc  # last tick's J_0 (it varies slowly)
+        self._cog_task.set_target(target, rate, feedforward)
+        return target
+
+    def _start(self, m: Measurement, tau_int: np.ndarray) -> None:
+        """First tick: the holding torques calibrate τint (as the paper's controller does) and start the observers."""
+        held = self._arm_kt * m.arm_currents
+        self._calibration = held - (tau_int - self._calibration)
+        self._arm_dob.reset(0.0, held)
+        self._rtob.reset(0.0, 0.0)
+        self._wheel_dob.reset(0.0, self._wheel_kt * m.wheel_current)
+        self.reset_wheel_command(m)
+
+    def reset_wheel_command(self, m: Measurement) -> None:
+        """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest."""
+        self._wheel.reset(m.wheel_angle + m.body_angle, 0.0)
+        self._started = True
+
+    # -- state, for the closed-loop certificate ----------------------------------------------------------------
+    def _observers(self) -> tuple:
+        return (
+            self._arm_rate,
+            self._deflection_rate,
+            self._wheel_rate,
+            self._body_acc,
+            self._arm_dob,
+            self._rtob,
+            self._wheel_dob,
+        )
+
+    def state_vector(self) -> np.ndarray:
+        """Every dynamic state of the controller as one vector (observers and the wheel's integrated command)."""
+        return np.concatenate([*(o.state_vector() for o in self._observers()), self._wheel.state_vector()])
+
+    def load_state_vector(self, state: np.ndarray) -> None:
+        """Restore a :meth:`state_vector`."""
+        start = 0
+        for observer in self._observers():
+            size = observer.state_vector().size
+            observer.load_state_vector(state[start : start + size])
+            start += size
+        self._wheel.load_state_vector(state[start:])
