@@ -109,27 +109,51 @@ class QpsolversQP:
             up, down = np.isfinite(ub) & ~fixed, np.isfinite(lb) & ~fixed
             g_rows += [eye[up], -eye[down]]
             g_vals += [ub[up], -lb[down]]
-        A_eq = b_eq = G = h = None
-        if eq_rows:
-            A_eq, b_eq = _independent_rows(np.vstack(eq_rows), np.concatenate(eq_vals))
+        G = h = None
         if g_rows and sum(len(r) for r in g_rows):
             G, h = np.vstack(g_rows), np.concatenate(g_vals)
-        problem = self._qpsolvers.Problem(0.5 * (H + H.T), g, G, h, A_eq, b_eq)
+        # The equalities are eliminated (x = x₀ + Z·u, Z a basis of their null space): the frozen levels of a
+        # hierarchy give dependent rows. When they also pin the solution onto bounds it already touches (a
+        # degenerate vertex, which quadprog's and daqp's active sets report as infeasible), the solve is retried
+        # with each equality as a slab |A·x − b| ≤ 1e-11·(1 + |b|).
+        x, ok, name = self._solve_eliminated(H, g, eq_rows, eq_vals, G, h, n)
+        if ok or not eq_rows:
+            return x, ok, name
+        A_eq, b_eq = np.vstack(eq_rows), np.concatenate(eq_vals)
+        width = 1e-11 * (1.0 + np.abs(b_eq))
+        G_slab = np.vstack([A_eq, -A_eq] + ([] if G is None else [G]))
+        h_slab = np.concatenate([b_eq + width, -b_eq + width] + ([] if G is None else [h]))
+        return self._solve_eliminated(H, g, [], [], G_slab, h_slab, n)
+
+    def _solve_eliminated(self, H, g, eq_rows, eq_vals, G, h, n: int) -> tuple[np.ndarray, bool, str]:
+        x0, Z = np.zeros(n), None
+        if eq_rows:
+            x0, Z = _eliminate(np.vstack(eq_rows), np.concatenate(eq_vals), n)
+            if Z.shape[1] == 0:
+                ok = G is None or bool(np.all(G @ x0 <= h + 1e-9 * (1.0 + np.abs(h))))
+                return x0, ok, f"{self.solver}: fixed by the equalities" + ("" if ok else ", outside the bounds")
+        P, q = H, g
+        if Z is not None:
+            P, q = Z.T @ H @ Z, Z.T @ (H @ x0 + g)
+            if G is not None:
+                G, h = G @ Z, h - G @ x0
+        problem = self._qpsolvers.Problem(0.5 * (P + P.T), q, G, h)
         try:
             solution = self._qpsolvers.solve_problem(problem, solver=self.solver, **self._options)
         except Exception as err:  # a back-end's own failure (e.g. quadprog's "constraints are inconsistent")
             return np.zeros(n), False, f"{self.solver}: {type(err).__name__}: {err}"
         if solution.x is None or not solution.found or not np.all(np.isfinite(solution.x)):
             return np.zeros(n), False, f"{self.solver}: no solution found"
-        return np.asarray(solution.x, dtype=float), True, f"{self.solver}: solved"
+        u = np.asarray(solution.x, dtype=float)
+        return (u if Z is None else x0 + Z @ u), True, f"{self.solver}: solved"
 
 
-def _independent_rows(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """An equivalent system of independent rows (SVD; rows with σ below 1e-10·σ_max are dependent)."""
-    if not len(A):
-        return None, None
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    keep = s > 1e-10 * max(float(s[0]) if len(s) else 0.0, 1.0)
-    if keep.all() and len(s) == len(A):
-        return A, b
-    return s[keep, None] * Vt[keep], U[:, keep].T @ b
+def _eliminate(A: np.ndarray, b: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x₀, Z): the least-norm solution of A·x = b and an orthonormal basis of A's null space.
+
+    Rows whose singular value is below 1e-10·σ_max count as dependent.
+    """
+    U, s, Vt = np.linalg.svd(A, full_matrices=True)
+    rank = int(np.sum(s > 1e-10 * max(float(s[0]) if len(s) else 0.0, 1.0)))
+    x0 = Vt[:rank].T @ ((U[:, :rank].T @ b) / s[:rank])
+    return x0, Vt[rank:].T
