@@ -8,13 +8,13 @@ import signal
 import numpy as np
 import pytest
 
+from wbc_twmm.cli import main
 from wbc_twmm.logs import RunLog
 from wbc_twmm.model import load_robot
 from wbc_twmm.params import longer
 from wbc_twmm.scenarios import metrics
 from wbc_twmm.sweep import SerialExecutor, Store, StudyError, case_key, load_study, run_sweep, study_from_dict
 from wbc_twmm.sweep.case import plant_params, run_case
-from wbc_twmm.sweep.cli import register
 from wbc_twmm.sweep.report import bootstrap_ci, pairs, summarise, write_report
 
 TINY = {
@@ -172,16 +172,28 @@ def test_bad_study_files_are_one_line_errors_naming_the_field(tmp_path, text, fi
 
 
 def test_the_cli_rejects_a_bad_study_before_running(tmp_path, capsys):
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="wbc-twmm")
-    register(parser.add_subparsers(dest="command"))
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"name": "b", "grid": {"plant.preset": ["giant"]}}))
-    args = parser.parse_args(["sweep", str(bad), "--out", str(tmp_path / "o")])
-    assert args.handler(args) == 2
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "plant.preset" in err and not (tmp_path / "o").exists()
+    with pytest.raises(SystemExit) as info:
+        main(["sweep", str(bad), "--workers", "0"])
+    assert info.value.code == 2 and "--workers" in capsys.readouterr().err
+
+
+def test_the_cli_runs_a_study_and_resumes(tmp_path, capsys):
+    study = tmp_path / "s.toml"
+    study.write_text('name = "c"\n[fixed]\nduration = 0.2\n[grid]\nrrc = [true, false]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(study), "--workers", "1", "--out", str(out), "--no-progress"]) == 0
+    assert "2 case(s) run, 0 already stored" in capsys.readouterr().out
+    assert main(["sweep", str(study), "--workers", "1", "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "0 case(s) run, 2 already stored" in printed and "| nominal | 2 | 100% / 100% | 1 |" in printed
+    assert {"summary.md", "summary.json", "rows.csv", "study.json", "sweep.sqlite", "reductions.png"} <= {
+        p.name for p in out.iterdir()
+    }
 
 
 def test_arm_vibration_metric_is_the_cog_jacobian_times_the_joint_deflection():

@@ -1,8 +1,10 @@
 """``wbc-twmm sweep STUDY [--workers N] [--scheduler tcp://HOST:8786] [--out DIR]``: run a study, write its report.
 
-:func:`register` adds the subcommand to the ``wbc-twmm`` parser. Exit status: 0 done (failed or fallen cases are
-rows, not errors), 2 a bad study file, option or scheduler (one line on stderr, before any simulation), 130 / 143
-interrupted by SIGINT / SIGTERM (the rows stored so far are kept; rerunning resumes).
+:func:`register` adds the subcommand to ``wbc-twmm`` (listed in :data:`wbc_twmm.cli.COMMANDS`); this module
+imports only the standard library, and the sweep's modules are imported when the command runs. Exit status (from
+:func:`wbc_twmm.cli.main`): 0 done (failed or fallen cases are rows, not errors), 2 a bad study file, option or
+scheduler (one line on stderr, before any simulation), 130 / 143 interrupted by SIGINT / SIGTERM (the rows stored so
+far are kept; rerunning resumes).
 """
 
 from __future__ import annotations
@@ -10,17 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
-import sys
 from pathlib import Path
-
-from .report import format_summary, summarise, write_report
-from .runner import run_sweep
-from .study import StudyError, load_study
-
-
-class _Terminated(BaseException):
-    """Raised in the main thread by the SIGTERM handler."""
 
 
 def _positive_int(text: str) -> int:
@@ -34,7 +26,7 @@ def _positive_int(text: str) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add ``sweep`` to the ``wbc-twmm`` subcommands; returns its parser."""
+    """Add ``sweep``, its arguments and its handler to the ``wbc-twmm`` subcommands; returns its parser."""
     parser = subparsers.add_parser(
         "sweep",
         help="run a study (floors x plants x gains x pushes x sensors) on local cores or a Dask cluster",
@@ -54,47 +46,49 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return parser
 
 
-def _fail(message: str) -> int:
-    print(f"wbc-twmm sweep: error: {message}", file=sys.stderr)
-    return 2
-
-
 def _dask_executor(address: str):
-    """(executor, client, threads) of the Dask scheduler at ``address``; raises ValueError with one line."""
+    """(executor, client, threads) of the Dask scheduler at ``address``; raises UsageError with one line."""
+    from ..cli import UsageError
+
     try:
         from dask.distributed import Client
     except ImportError:
-        raise ValueError("--scheduler needs Dask: pip install -e '.[dask]'") from None
+        raise UsageError("argument --scheduler: needs Dask: pip install -e '.[dask]'") from None
     try:
         client = Client(address, timeout="10s")
     except (OSError, TimeoutError, ValueError) as err:
-        raise ValueError(f"--scheduler {address}: cannot connect ({type(err).__name__}: {err})") from None
+        raise UsageError(f"argument --scheduler: cannot connect to {address} ({type(err).__name__})") from None
     threads = sum(client.nthreads().values())
     if threads == 0:
         client.close()
-        raise ValueError(f"--scheduler {address}: the scheduler has no workers")
+        raise UsageError(f"argument --scheduler: {address} has no workers")
     return client.get_executor(), client, threads
 
 
 def sweep_command(args: argparse.Namespace) -> int:
-    """``wbc-twmm sweep``: run the study, print the summary, write the report."""
+    """``wbc-twmm sweep``: check the study and the output folder, run the cases, print the summary, write the report.
+
+    Raises:
+        UsageError: a bad study file, an output path that is not a folder, an unusable scheduler.
+    """
+    from ..cli import UsageError
+    from .report import format_summary, summarise, write_report
+    from .runner import run_sweep
+    from .study import StudyError, load_study
+
     try:
         study = load_study(args.study)
     except StudyError as err:
-        return _fail(str(err))
+        raise UsageError(f"argument STUDY: {err}") from None
     out = args.out or Path("out") / "sweep" / study.name
     if out.exists() and not out.is_dir():
-        return _fail(f"--out {out} exists and is not a folder")
+        raise UsageError(f"argument --out: {out} exists and is not a folder")
     client, executor, threads = None, None, args.workers
     if args.scheduler is not None:
-        try:
-            executor, client, threads = _dask_executor(args.scheduler)
-        except ValueError as err:
-            return _fail(str(err))
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "study.json").write_text(json.dumps(study.as_dict(), indent=2, sort_keys=True) + "\n")
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        executor, client, threads = _dask_executor(args.scheduler)
     try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "study.json").write_text(json.dumps(study.as_dict(), indent=2, sort_keys=True) + "\n")
         result = run_sweep(
             study,
             executor,
@@ -104,19 +98,12 @@ def sweep_command(args: argparse.Namespace) -> int:
             progress=args.progress,
             rerun=("lost", "error") if args.retry_errors else ("lost",),
         )
-    except (KeyboardInterrupt, _Terminated) as err:
-        print(f"wbc-twmm sweep: interrupted; the finished cases are in {out / 'sweep.sqlite'}", file=sys.stderr)
-        return 130 if isinstance(err, KeyboardInterrupt) else 143
     finally:
-        signal.signal(signal.SIGTERM, previous)
         if client is not None:
             client.close()
     print(f"{len(result.computed)} case(s) run, {len(result.skipped)} already stored, {len(result.rows)} in all")
-    print(format_summary(summarise(result.rows, study.group_by)))
+    summary = summarise(result.rows, study.group_by)
+    print(format_summary(summary))
     written = write_report(result.rows, study.group_by, out)
     print(f"wrote {', '.join(p.name for p in written)} to {out}/")
     return 0
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise _Terminated()
