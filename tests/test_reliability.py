@@ -491,6 +491,11 @@ def test_start_up_imports_nothing_it_does_not_need(code, absent):
     assert not loaded & set(absent), sorted(loaded & set(absent))
 
 
+def test_a_command_of_another_module_is_registered_when_used(capsys):
+    code, stdout, _ = run_cli(capsys, "sweep", "--help")  # wbc_twmm.sweep.cli's register(), through cli.COMMANDS
+    assert code == 0 and stdout.startswith("usage: wbc-twmm sweep") and "--workers" in stdout
+
+
 def test_the_package_names_resolve_on_first_use():
     import wbc_twmm
 

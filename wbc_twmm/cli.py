@@ -28,14 +28,16 @@ file, a failed benchmark or a failed write (one line on stderr), 2 bad arguments
 line on stderr, before any simulation), 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM, at any stage, the
 imports included (one line on stderr, no traceback). ``replay --serve`` stops serving on SIGINT or SIGTERM with 0.
 
-Adding a command: a module with ``register(commands)``, where ``commands`` is the parser's subcommand action,
-calls ``commands.add_parser(NAME, help=..., configure=FUNCTION)``: ``FUNCTION(parser)`` adds the arguments and
-``parser.set_defaults(handler=COMMAND)``; it runs only when NAME is on the command line (so ``wbc-twmm --help``
-stays fast), and ``COMMAND(args) -> int`` returns the exit status (raise :class:`UsageError` for a bad argument
-found late). List the module in :data:`COMMAND_MODULES`; it is imported to build the parser, so it must import only
-the standard library at module level. The handler runs under this module's signal handling: SIGINT and SIGTERM
-raise :class:`Interrupted` (a ``KeyboardInterrupt``). An option of ``run rough-floor`` goes in
-:func:`_add_rough_floor_arguments` and is read in :func:`run_rough_floor`.
+Adding a command: list it in :data:`COMMANDS` as ``NAME: (MODULE, HELP)``. ``wbc-twmm --help`` shows NAME and
+HELP without importing MODULE; when NAME is on the command line, MODULE is imported and its
+``register(subparsers)`` is called with a stand-in whose ``add_parser(NAME, description=...)`` returns NAME's own
+parser, so the usual ``register`` (add the parser, its arguments and ``set_defaults(handler=COMMAND)``) works
+unchanged, and MODULE may import what it likes. ``COMMAND(args) -> int`` returns the exit status (raise
+:class:`UsageError` for a bad argument found late). It runs under this module's signal handling: SIGINT and SIGTERM
+raise :class:`Interrupted` (a ``KeyboardInterrupt``); a command that catches it and returns 130 or 143 prints its
+own message. Within this module, ``add_parser(NAME, configure=FUNCTION)`` defers ``FUNCTION(parser)`` (the
+arguments) the same way. An option of ``run rough-floor`` goes in :func:`_add_rough_floor_arguments` and is read in
+:func:`run_rough_floor`.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import functools
 import importlib
 import math
 import signal
@@ -63,8 +66,10 @@ ROUGH_FLOOR_RUNS = (("with_rrc", "with RRC", True), ("without_rrc", "without RRC
 BENCHMARKS = {"plant": "plant_step.py", "controller": "controller_tick.py", "stack": "stack_tick.py"}
 """``bench --only`` name -> script in the repository's ``bench/`` folder."""
 
-COMMAND_MODULES: tuple[str, ...] = ()
-"""Modules whose ``register(commands)`` adds a subcommand (see the module docstring)."""
+COMMANDS = {
+    "sweep": ("wbc_twmm.sweep.cli", "run a study (floors x plants x gains x pushes x sensors) on local cores or Dask"),
+}
+"""Subcommands of other modules: name -> (module with ``register(subparsers)``, one-line help); see the docstring."""
 
 EXIT_INTERRUPTED = {signal.SIGINT: 130, signal.SIGTERM: 143}
 """Exit status of a run stopped by a signal: 128 + its number."""
@@ -505,9 +510,29 @@ def build_parser(prog: str = "wbc-twmm") -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     _register_builtin(commands)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(commands)
+    for name, (module, help_text) in COMMANDS.items():
+        configure = functools.partial(_register_from, module)
+        commands.add_parser(name, help=help_text, description=help_text, configure=configure)
     return parser
+
+
+class _OneParser:
+    """Stands in for the subcommand action in a module's ``register``: ``add_parser`` returns the given parser."""
+
+    def __init__(self, parser: argparse.ArgumentParser) -> None:
+        self._parser = parser
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        """The parser of ``name``, with the description and epilog given here."""
+        for key in ("description", "epilog"):
+            if key in kwargs:
+                setattr(self._parser, key, kwargs[key])
+        return self._parser
+
+
+def _register_from(module: str, parser: argparse.ArgumentParser) -> None:
+    """Import ``module`` and let its ``register`` fill ``parser`` in."""
+    importlib.import_module(module).register(_OneParser(parser))
 
 
 # -- studies --------------------------------------------------------------------------------------------------------
@@ -902,7 +927,9 @@ def _run(build: Callable[[], argparse.ArgumentParser], argv: Sequence[str] | Non
             prog = parser.prog
             args = parser.parse_args(argv)
             status = args.handler(args)
-            return _interrupted(prog, _RECEIVED[0]) if _RECEIVED else status
+            if _RECEIVED and status not in EXIT_INTERRUPTED.values():  # the signal's exception was swallowed
+                return _interrupted(prog, _RECEIVED[0])
+            return status
         except Interrupted as stop:
             return _interrupted(prog, stop.signum)
         except KeyboardInterrupt:  # raised by a handler other than ours
