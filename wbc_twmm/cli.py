@@ -718,13 +718,19 @@ def run_paper_sim(args: argparse.Namespace) -> int:
 
 # -- logs -----------------------------------------------------------------------------------------------------------
 def _check_html_path(path: Path) -> None:
-    """``replay --out``: an .html file in a folder where a file can be created (probed before any work)."""
-    if path.suffix.lower() not in (".html", ".htm"):
-        raise UsageError(f"argument --out: must name an .html file, got {str(path)!r}")
-    if path.is_dir():
-        raise UsageError(f"argument --out: {path} is a folder")
+    """``replay --out``: a new file or an HTML page, in a folder where a file can be created (probed before work)."""
     import tempfile
 
+    if path.is_dir():
+        raise UsageError(f"argument --out: {path} is a folder")
+    if path.exists():
+        try:
+            with path.open("rb") as f:
+                head = f.read(64).lstrip().lower()
+        except OSError as err:
+            raise UsageError(f"argument --out: cannot read {path}: {err.strerror or err}") from None
+        if not head.startswith((b"<!doctype html", b"<html")):
+            raise UsageError(f"argument --out: {path} exists and is not an HTML page (it is not overwritten)")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=path.parent):
