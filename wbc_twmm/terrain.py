@@ -16,8 +16,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._plant_kernels import terrain_features
-
 
 @dataclass(frozen=True)
 class Plate:
@@ -101,6 +99,8 @@ class Terrain:
             cz: circle centre z [m].
             radius: circle radius [m].
         """
+        from ._plant_kernels import terrain_features  # numba is imported when a contact is first asked for
+
         rows = np.empty((len(self.plates) + 1, 5))
         count = terrain_features(self.plate_array.ravel(), float(cx), float(cz), float(radius), rows.ravel(), 5)
         return [ContactPoint(*row) for row in rows[:count].tolist()]
