@@ -251,3 +251,22 @@ def test_bad_contact_inputs_raise_clear_errors(romeo):
         PlaneContact(model, ROMEO_SOLES[0], length=-0.1, width=0.1)
     with pytest.raises(ValueError, match="distinct"):
         TaskStack(model, [com], method="qp", dynamics=dyn, contacts=[soles[0], soles[0]])
+
+
+def test_humanoid_balance_example_short_run():
+    """examples/humanoid_balance.py on Talos, its first 0.4 s (the sway), figures recomputed by the example."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "humanoid_balance.py"
+    spec = importlib.util.spec_from_file_location("humanoid_balance", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    result = example.run(dt=4e-3, out=None, until=0.4)
+    sway = result["stats"]["sway"]
+    assert sway["com"] < 1e-3  # m
+    assert sway["drift"] < 1e-5  # m, the left sole
+    assert sway["acc"] < 1e-6  # |a − a*| of the soles [m/s², rad/s²] from pin.getFrameClassicalAcceleration
+    assert sway["fmin"] > 50.0 and sway["cop"] > 0.0  # N, m: both soles loaded, CoP inside
+    assert sway["tau"] <= 1.0 + 1e-9
+    assert set(result["statuses"]["sway"]) <= {"solved", "degraded"}
