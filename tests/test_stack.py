@@ -240,16 +240,33 @@ def test_passive_joint_excluded_from_the_primary(robot, qp_calls):
 
 @pytest.mark.parametrize("method", ["nullspace", "paper", "qp"])
 def test_singular_configuration_gives_a_finite_bounded_result(robot, method, qp_calls):
-    """Arm stretched upright: ∂G_z/∂θ = 0, the COG Jacobian has rank 1."""
-    for offset in (0.0, 1e-6, 1e-4):
-        th = np.array([offset, 0.0, 0.0, 0.0])
+    """Arm stretched upright: ∂G_z/∂θ = 0, the COG Jacobian has rank 1; an offset of θ0 keeps it so (σ_min ≈ 1e-21).
+
+    An offset of an arm joint leaves it nearly singular (σ_min ∝ offset): the answer stays within 10× the one at a
+    regular pose 0.3 rad away (measured at most 7.6×, qp on joint 1 at 1e-2; undamped it would grow as 1/σ_min,
+    30× there and 3000× at 1e-4).
+    """
+
+    def solve(joint, offset):
+        th = np.zeros(4)
+        th[joint] = offset
         config, cog, rrc = twmm_problem(robot, th=th, dth=(0, 0, 0, 0))
         cog.set_target(robot.cog(th) + [0.0, -0.05])  # straight down: infeasible at first order
         sol = TaskStack(robot.model, [cog, rrc], method=method, joints=BODY_ARM, qp_shortcut=False).solve(config)
         assert np.all(np.isfinite(sol.qdd))
+        return np.abs(sol.qdd).max(), np.linalg.svd(cog.jacobian, compute_uv=False)[1]
+
+    for offset in (0.0, 1e-6, 1e-4):
+        largest, sigma_min = solve(0, offset)
         assert bool(qp_calls) == (method == "qp")
-        assert np.abs(sol.qdd).max() < 1e4
-        assert np.linalg.matrix_rank(cog.jacobian, tol=1e-6) == 1 or offset > 0
+        assert largest < 1e4
+        assert sigma_min < 1e-12  # θ0 does not leave the singularity
+    for joint in (1, 2, 3):
+        regular, _ = solve(joint, 0.3)
+        for offset in (1e-6, 1e-4, 1e-2):
+            largest, sigma_min = solve(joint, offset)
+            assert 1e-9 < sigma_min < 0.1  # nearly singular
+            assert largest < 10.0 * regular
 
 
 def test_closed_loop_panda_com_reaches_a_target_5cm_away(panda):
