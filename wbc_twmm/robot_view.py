@@ -3,7 +3,7 @@
 Usage::
 
     robot = load_example_robot("talos")                       # wbc_twmm.tasks.robots: model + visual_model + q0
-    with RobotView(robot.model, robot.visual_model, markers=("com",)) as view:   # prints nothing; see view.url
+    with RobotView(robot.model, robot.visual_model, markers=("com",), q0=robot.q0) as view:   # see view.url
         view.maybe_display(t, q, markers={"com": com_position})                 # ~30 frames per simulated second
     save_replay_page("out/x/replay.html", robot.model, robot.visual_model, t_log, q_log, markers={"com": com_log})
 
@@ -52,8 +52,13 @@ MARKER_COLORS = ((0.1, 0.75, 0.2, 1.0), (0.85, 0.1, 0.85, 0.6), (0.1, 0.4, 0.9, 
 MARKER_RADIUS = 0.025
 """Radius of a marker sphere [m]."""
 
-_ROBOT_NODE = "robot"
-_MARKER_NODE = "markers"
+_SCENE_NODE = "scene"  # robot and markers, shifted so that the robot's first pose is centred on the origin
+_ROBOT_NODE = f"{_SCENE_NODE}/robot"
+_MARKER_NODE = f"{_SCENE_NODE}/markers"
+_FLOOR_SIZE = 4.0  # [m], a square around the robot, its top face at z = 0
+_FLOOR_THICKNESS = 0.01  # [m]
+_CAMERA_OFFSET = np.array([0.35, -1.0, 0.3])
+"""Camera position relative to the view centre, per unit of viewing distance (from the front-left, -y, above)."""
 _REPLY_TIMEOUT_MS = 5000
 
 
@@ -73,10 +78,38 @@ class _Scene:
         self.markers = markers
         self._viz = MeshcatVisualizer(model, None, visual_model)
 
-    def load(self, vis: meshcat.Visualizer) -> None:
+    def load(self, vis: meshcat.Visualizer, q: np.ndarray) -> None:
+        """Create the robot and the markers, and aim the camera at the robot in configuration ``q``.
+
+        Meshcat 0.3.2 always aims at the world origin, so the scene is shifted instead (as in
+        :mod:`wbc_twmm.viewer`): the centre of the joints' bounding box at ``q`` goes to the origin.
+        """
         viz = self._viz
         viz.initViewer(viewer=vis)
         viz.loadViewerModel(rootNodeName=_ROBOT_NODE)
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, q)
+        points = np.array([data.oMi[i].translation for i in range(self.model.njoints)])
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        size = max(float(np.max(hi - lo)), 0.5)  # [m]
+        shift = np.eye(4)
+        shift[:3, 3] = -centre
+        vis[_SCENE_NODE].set_transform(shift)
+        # Meshcat's grid and axes stay at the world origin (now the view centre): a floor at z = 0 instead.
+        vis["/Grid"].set_property("visible", False)
+        vis["/Axes"].set_property("visible", False)
+        floor = np.eye(4)
+        floor[:3, 3] = [centre[0], centre[1], -0.5 * _FLOOR_THICKNESS]
+        vis[f"{_SCENE_NODE}/floor"].set_object(
+            mg.Box([_FLOOR_SIZE, _FLOOR_SIZE, _FLOOR_THICKNESS]), mg.MeshLambertMaterial(color=0xC8C8C0)
+        )
+        vis[f"{_SCENE_NODE}/floor"].set_transform(floor)
+        # 75° vertical field of view: the robot fills about half the picture's height.
+        distance = size / (0.5 * 2.0 * math.tan(math.radians(37.5)))
+        x, y, z = _CAMERA_OFFSET * distance
+        # The default camera hangs under /Cameras/default/rotated, rotated +90° about x: world (x, y, z) is (x, z, -y).
+        vis["/Cameras/default/rotated/<object>"].set_property("position", [float(x), float(z), float(-y)])
         for k, name in enumerate(self.markers):
             rgba = MARKER_COLORS[k % len(MARKER_COLORS)]
             color = int(255 * rgba[0]) << 16 | int(255 * rgba[1]) << 8 | int(255 * rgba[2])
@@ -150,7 +183,7 @@ def replay_page(
             raise ValueError(f"markers[{name!r}] must have shape ({t.size}, 3), got {value.shape}")
     scene = _Scene(model, visual_model, tuple(tracks))
     vis = meshcat.Visualizer(window=_OfflineWindow())
-    scene.load(vis)
+    scene.load(vis, q[0])
 
     def sample(i: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         return scene.check(q[i], {name: value[i] for name, value in tracks.items()})
@@ -185,6 +218,7 @@ class RobotView:
         visual_model: its visual geometry.
         markers: names of the marker spheres that :meth:`display` may place (hidden until given a position).
         fps: frame rate of :meth:`maybe_display`, in simulated time [1/s].
+        q0: the configuration shown first and aimed at (the camera stays; default: the neutral configuration).
 
     Attributes:
         url: the page to open in a browser (``http://127.0.0.1:<port>/static/``).
@@ -198,6 +232,7 @@ class RobotView:
         *,
         markers: Sequence[str] = (),
         fps: float = DEFAULT_FPS,
+        q0: Any = None,
     ) -> None:
         if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0.0):
             raise ValueError(f"fps must be positive and finite, got {fps!r}")
@@ -228,8 +263,9 @@ class RobotView:
             socket.setsockopt(zmq.SNDTIMEO, _REPLY_TIMEOUT_MS)
             socket.setsockopt(zmq.LINGER, 0)
             self._vis.delete()
-            self._scene.load(self._vis)
-            self.display(pin.neutral(model))
+            start = pin.neutral(model) if q0 is None else self._scene.check(q0, None)[0]
+            self._scene.load(self._vis, start)
+            self.display(start)
         except BaseException:
             self.close()
             raise
