@@ -35,7 +35,7 @@ import pinocchio as pin
 from .tasks.base import JointSpaceTask, Task
 from .tasks.checks import finite_vector, positive
 from .tasks.configuration import Configuration
-from .tasks.contacts import Contact, FrameKinematics
+from .tasks.contacts import Contact
 from .tasks.joints import JointSubset, as_subset
 from .tasks.limits import Dynamics, JointLimits
 from .tasks.linalg import weighted_pinv
@@ -400,7 +400,6 @@ class TaskStack:
         # so that every variable and row is of order one (proxsuite's tolerance is absolute).
         self._force_unit = max(pin.computeTotalMass(model) * 9.81, 1.0)
         self._force_reg = self.regularization  # ρ on φ
-        self._kinematics = FrameKinematics(model) if self.contacts else None
         self._contact_level: _ContactLevel | None = None
 
     # -- solving ------------------------------------------------------------------------------------------------
@@ -919,11 +918,10 @@ class TaskStack:
     # -- contacts -------------------------------------------------------------------------------------------------
     def _update_contacts(self, configuration: Configuration) -> None:
         """Contact Jacobians, drifts, Baumgarte targets and force maps of this tick; the contact level's rows."""
-        self._kinematics.update(configuration)
         cols = self.joints.idx_v
         rows, values = [], []
         for contact, sl in zip(self.contacts, self._force_slices, strict=True):
-            contact.update(self._kinematics)
+            contact.update(configuration)
             self._force_map[:, sl] = contact.force_map
             if contact.active:
                 rows.append(contact.jacobian[:, cols])

@@ -13,11 +13,13 @@ Typical use::
 from .base import JointSpaceTask, Task, TaskTargetError
 from .com import CoMTask
 from .configuration import Configuration, StaleStateError
+from .contacts import PlaneContact, PointContact
 from .frame import FrameOrientationTask, FramePositionTask, FrameTask, RelativeFrameTask
 from .joint_tasks import JointDampingTask, PostureTask, ResonanceRatioTask
 from .joints import JointSubset
 from .limits import Dynamics, JointLimits
 from .robots import ExampleRobot, example_robot_data_share, example_robots, load_example_robot, load_panda
+from .solvers import installed_solvers
 
 __all__ = [
     "CoMTask",
@@ -30,6 +32,8 @@ __all__ = [
     "JointLimits",
     "JointSpaceTask",
     "JointSubset",
+    "PlaneContact",
+    "PointContact",
     "PostureTask",
     "RelativeFrameTask",
     "ResonanceRatioTask",
@@ -40,5 +44,6 @@ __all__ = [
     "example_robot_data_share",
     "example_robots",
     "load_example_robot",
+    "installed_solvers",
     "load_panda",
 ]

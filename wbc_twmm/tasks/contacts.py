@@ -17,7 +17,9 @@ never rebuilt: every contact's variables are allocated once.
 Frames: a :class:`PointContact` works in world-aligned axes at the contact point (Pinocchio's
 ``LOCAL_WORLD_ALIGNED``), with the surface normal given in the world; a :class:`PlaneContact` works in the sole
 frame (``LOCAL``), whose z axis is the surface normal. Accelerations are classical (the acceleration of the
-material point, ``pin.getFrameClassicalAcceleration``), forces act on the robot.
+material point, ``pin.getFrameClassicalAcceleration``), forces act on the robot. The placements, Jacobians and
+drifts come from the tick's :class:`~wbc_twmm.tasks.configuration.Configuration` (computed once for all tasks and
+contacts).
 """
 
 from __future__ import annotations
@@ -31,46 +33,6 @@ import pinocchio as pin
 
 from .checks import finite_vector, gain_vector, positive
 from .configuration import Configuration
-
-
-class FrameKinematics:
-    """Frame placements, Jacobians and drift accelerations J̇·v of one tick, computed once for all contacts.
-
-    ``update`` runs ``pin.computeJointJacobians`` and ``pin.updateFramePlacements`` at q, and
-    ``pin.forwardKinematics(q, v, 0)`` in a second ``Data`` (accelerations at q̈ = 0 are the drift terms).
-    """
-
-    def __init__(self, model: pin.Model) -> None:
-        self.model = model
-        self._data = model.createData()
-        self._drift = model.createData()
-        self._zero = np.zeros(model.nv)
-        self._key: tuple[int, int] | None = None
-        self.v = self._zero
-
-    def update(self, configuration: Configuration) -> None:
-        """Run the kinematics for this configuration's state (once per generation)."""
-        key = (id(configuration), configuration.generation)
-        if key == self._key:
-            return
-        m = self.model
-        pin.computeJointJacobians(m, self._data, configuration.q)
-        pin.updateFramePlacements(m, self._data)
-        pin.forwardKinematics(m, self._drift, configuration.q, configuration.v, self._zero)
-        self.v = configuration.v
-        self._key = key
-
-    def placement(self, frame_id: int) -> pin.SE3:
-        """oMf, the frame's placement in the world."""
-        return self._data.oMf[frame_id]
-
-    def jacobian(self, frame_id: int, reference: pin.ReferenceFrame) -> np.ndarray:
-        """Frame Jacobian (6, nv), linear rows first."""
-        return pin.getFrameJacobian(self.model, self._data, frame_id, reference)
-
-    def drift(self, frame_id: int, reference: pin.ReferenceFrame) -> np.ndarray:
-        """Classical acceleration of the frame at q̈ = 0 (J̇·v in classical form), linear then angular, (6,)."""
-        return pin.getFrameClassicalAcceleration(self.model, self._drift, frame_id, reference).vector
 
 
 def _frame_id(model: pin.Model, frame: str, field: str) -> int:
@@ -159,7 +121,7 @@ class Contact(abc.ABC):
         """The placement the Baumgarte term pulls the contact back to."""
 
     @abc.abstractmethod
-    def update(self, kinematics: FrameKinematics) -> None:
+    def update(self, configuration: Configuration) -> None:
         """Refresh ``jacobian``, ``drift``, ``acceleration`` and ``force_map`` from this tick's kinematics."""
 
     @abc.abstractmethod
@@ -220,16 +182,16 @@ class PointContact(Contact):
         self.reference = finite_vector(f"{self.name}.reference", value, 3).copy()
         self._reference_pending = False
 
-    def update(self, kinematics: FrameKinematics) -> None:
+    def update(self, configuration: Configuration) -> None:
         """Jacobian, drift, Baumgarte target and force map at this tick."""
         fid, lwa = self.frame_id, pin.LOCAL_WORLD_ALIGNED
-        position = kinematics.placement(fid).translation
+        position = configuration.frame_placement(fid).translation
         if self._reference_pending:
             self.set_reference(position)
-        self.jacobian[:] = kinematics.jacobian(fid, lwa)[:3]
-        self.drift[:] = kinematics.drift(fid, lwa)[:3]
+        self.jacobian[:] = configuration.frame_jacobian(fid, lwa)[:3]
+        self.drift[:] = configuration.frame_drift(fid, lwa, classical=True)[:3]
         self.error[:] = position - self.reference
-        self.acceleration[:] = -self.kd * (self.jacobian @ kinematics.v) - self.kp * self.error
+        self.acceleration[:] = -self.kd * (self.jacobian @ configuration.v) - self.kp * self.error
         self.force_map[:] = self.jacobian.T @ self.basis
 
     def _cone(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -305,17 +267,17 @@ class PlaneContact(Contact):
         self.reference = pin.SE3(reference)
         self._reference_pending = False
 
-    def update(self, kinematics: FrameKinematics) -> None:
+    def update(self, configuration: Configuration) -> None:
         """Jacobian, drift, Baumgarte target and force map at this tick."""
         fid, local = self.frame_id, pin.LOCAL
-        placement = kinematics.placement(fid)
+        placement = configuration.frame_placement(fid)
         if self._reference_pending:
             self.set_reference(placement)
-        self.jacobian[:] = kinematics.jacobian(fid, local)
-        self.drift[:] = kinematics.drift(fid, local)
+        self.jacobian[:] = configuration.frame_jacobian(fid, local)
+        self.drift[:] = configuration.frame_drift(fid, local, classical=True)
         self.rotation[:] = placement.rotation
         self.error[:] = pin.log6(self.reference.actInv(placement)).vector
-        self.acceleration[:] = -self.kd * (self.jacobian @ kinematics.v) - self.kp * self.error
+        self.acceleration[:] = -self.kd * (self.jacobian @ configuration.v) - self.kp * self.error
         self.force_map[:] = self.jacobian.T @ self.generator
 
     def _cone(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
