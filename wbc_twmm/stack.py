@@ -19,7 +19,12 @@ Methods:
   bounds; with no bound active it returns eq 31's solution itself.
 - ``"qp-weighted"``: a single QP over all levels, each task weighted by its ``weight``, with the same bounds.
 
-The QPs are proxsuite dense QPs built at the first solve and warm-started on every later one.
+The QPs are proxsuite dense QPs built at the first solve and warm-started on every later one, or any installed
+``qpsolvers`` solver by name (``solver=``, :mod:`wbc_twmm.tasks.solvers`). With ``contacts``
+(:mod:`wbc_twmm.tasks.contacts`) the unknowns of every QP level are z = [q̈, f]: the contact forces enter
+M·q̈ + h = Sᵀτ + ΣJcᵀf, each active contact's acceleration is held at its Baumgarte target, and its friction,
+normal-force and centre-of-pressure rows bound f. Every method is damped, the damping growing with a level's
+residual, so that each level's step is bounded (docs/tasks.md, "Robust solves").
 """
 
 from __future__ import annotations
