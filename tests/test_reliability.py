@@ -348,6 +348,15 @@ def test_a_folder_of_other_files_is_never_replaced(tmp_path):
     (tmp_path / "legacy").mkdir()
     (tmp_path / "legacy" / "a.npz").write_text("a set written before manifests")
     assert check_output_folder(tmp_path / "legacy", "test", NAMES) == tmp_path / "legacy"
+    with OutputSet(tmp_path / "set", "test", NAMES) as staged:
+        staged.commit()
+    (tmp_path / "set" / "notes.txt").write_text("added by hand")
+    with pytest.raises(OutputPathError, match="notes.txt"):
+        check_output_folder(tmp_path / "set", "test", NAMES)
+    with pytest.raises(OutputPathError, match="holds a 'test' run-set, not a 'other' one"):
+        check_output_folder(tmp_path / "set", "other", NAMES)
+    (tmp_path / "link").symlink_to(tmp_path / "legacy")
+    assert check_output_folder(tmp_path / "link", "test", NAMES) == tmp_path / "legacy"
 
 
 # -- interruptions of the main job ----------------------------------------------------------------------------------

@@ -15,8 +15,8 @@ Why a staging folder and not a manifest that readers check: every reader (a brow
 image viewer, ``numpy.load``) would have to know the manifest, and a folder of mixed files would still be left
 behind; with the swap there is never a mixed folder to detect.
 
-An output folder that holds anything else than the files its kind of run writes (and no manifest of that kind) is
-refused before any work, so that a run never replaces a folder of unrelated files (``--out ~``).
+An output folder that holds anything else than the files its kind of run writes is refused before any work, so
+that a run never replaces a folder of unrelated files (``--out ~``) or of another kind of run.
 """
 
 from __future__ import annotations
@@ -121,9 +121,9 @@ def read_manifest(folder: str | Path) -> dict | None:
 def check_output_folder(out: str | Path, kind: str, names: Collection[str]) -> Path:
     """Check, before any work, that ``out`` may receive a run-set of ``kind``; returns it as a Path.
 
-    Allowed: a folder that does not exist yet (its parents are created), an empty folder, a folder whose manifest
-    says ``kind``, or one that holds only files among ``names`` (a set written before manifests existed) and
-    leftovers of interrupted writes.
+    Allowed: a folder that does not exist yet (its parents are created), an empty folder, or one that holds only
+    files among ``names`` or its manifest's (which must say ``kind``) and leftovers of interrupted writes (a set of
+    this kind, also one written before manifests existed). A symbolic link stands for the folder it points to.
 
     Raises:
         OutputPathError: an empty path, a path that exists and is not a folder, a folder holding other files, a
@@ -132,6 +132,8 @@ def check_output_folder(out: str | Path, kind: str, names: Collection[str]) -> P
     if str(out).strip() == "":
         raise OutputPathError("the output folder must not be empty")
     out = Path(out).expanduser()
+    if out.is_symlink():  # replace the folder it points to, and keep the link
+        out = out.resolve()
     if out.name in ("", ".", ".."):
         raise OutputPathError(f"{str(out)!r}: name the output folder (e.g. out/run), not . or .. or /")
     if out.exists() and not out.is_dir():
@@ -140,13 +142,13 @@ def check_output_folder(out: str | Path, kind: str, names: Collection[str]) -> P
         manifest = read_manifest(out)
         if manifest is not None and manifest.get("kind") != kind:
             raise OutputPathError(f"{out} holds a {manifest.get('kind')!r} run-set, not a {kind!r} one")
-        if manifest is None:
-            foreign = sorted(
-                p.name for p in out.iterdir() if not (p.is_file() and (p.name in names or _TMP_FILE.match(p.name)))
-            )
-            if foreign:
-                shown = ", ".join(repr(n) for n in foreign[:3]) + (", ..." if len(foreign) > 3 else "")
-                raise OutputPathError(f"{out} holds files that are not a {kind} run's ({shown}): give a new folder")
+        known = set(names) | set((manifest or {}).get("files") or ()) | {MANIFEST}
+        foreign = sorted(
+            p.name for p in out.iterdir() if not (p.is_file() and (p.name in known or _TMP_FILE.match(p.name)))
+        )
+        if foreign:
+            shown = ", ".join(repr(n) for n in foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+            raise OutputPathError(f"{out} holds files that are not a {kind} run's ({shown}): give a new folder")
     return out
 
 
