@@ -102,6 +102,24 @@ def test_stiff_tyre_over_a_plate_edge_has_no_sign_flipping_slip():
     assert _flips(slips) == 0
 
 
+def test_sharp_bearing_friction_stops_the_relative_rate_without_flipping_it():
+    # A bearing with a 100x sharper Coulomb term: h·F_c/(v_0·I_rel) ≈ 37, where explicit friction would flip the
+    # wheel-body rate each step and grow; bounded, the rate falls monotonically to zero (in flight, no contact).
+    params = RobotParams(passive_joint=PassiveJointParams(viscous=0.0, coulomb=2.0, velocity_scale=1e-4))
+    plant = Plant(_clamped_robot(("arm1", "arm2", "arm3"), params))  # the arm's swing would drive the bearing
+    j = plant.robot.joints
+    plant.apply(Command.zero())
+    plant.q[j["base_z"].idx_q] += 3.0  # clear of the floor
+    plant.v[j["wheel"].idx_v], plant.v[j["body"].idx_v] = 3.0, -1.0
+    rates = []
+    for _ in range(3000):
+        plant.step()
+        rates.append(plant.v[j["wheel"].idx_v] - plant.v[j["body"].idx_v])
+    rates = np.array(rates)
+    assert rates[-1] == pytest.approx(0.0, abs=1e-6)
+    assert np.all(rates >= -1e-9) and np.all(np.diff(rates) <= 1e-9)
+
+
 def test_friction_law_is_unchanged_where_the_bound_does_not_act():
     # Driven on a flat floor (one contact, normal force ≈ weight, well below the bound's onset): the tangential
     # force is exactly −μ·F_n·tanh(v_slip/v_s) of the reported contact.
