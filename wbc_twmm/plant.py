@@ -41,7 +41,8 @@ that push is therefore capped at the impulse that brings a rim of mass m_rim to 
 
 Written F_j = −β_j·s_j with 0 <= β_j <= m_rim/(N·h), the slips' explicit update is s' = (I − h·W·B)·s with
 eigenvalues of h·W·B (those of h·B^½·W·B^½ >= 0) at most h·Σ_j β_j·W_jj <= 1: the friction alone never flips
-the slip, whatever the tyre's stiffness, the load or the step. Where μ·F_n·N·h/(v_s·m_rim) < 1 (F_n below
+the slip (of a single contact; of no mode of several), whatever the tyre's stiffness, the load or the step
+(``tests/test_plant_fast.py``: a 6e6 N/m tyre over a plate edge). Where μ·F_n·N·h/(v_s·m_rim) < 1 (F_n below
 354 N on one contact, the default tyre's static load is 234 N) the cap never acts and the friction is the
 regularised Coulomb law above; the default tyre exceeds it briefly at plate edges (422-731 N), exactly where
 the explicit friction overshot. The bearing's Coulomb term is capped the same way, |F_c·tanh(Δω/v_0)| <=
