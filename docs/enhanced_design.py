@@ -64,26 +64,31 @@ def controller(design: str, drive=None):
     return WholeBodyController(NOMINAL, rrc=rrc, drive=drive)
 
 
-def arm_mode(certificate) -> tuple[complex, float]:
-    """The least-damped mode with 5 < |Im s| < 120 rad/s and its damping ratio."""
+def arm_mode(certificate, band: tuple[float, float] = (5.0, 120.0)) -> tuple[complex, float]:
+    """The least-damped mode with |Im s| in ``band`` [rad/s] and its damping ratio."""
     s = certificate.continuous[np.abs(np.abs(certificate.eigenvalues) - 1.0) > 3e-5]
-    near = s[(np.abs(s.imag) > 5.0) & (np.abs(s.imag) < 120.0)]
+    near = s[(np.abs(s.imag) > band[0]) & (np.abs(s.imag) < band[1])]
     zeta = -near.real / np.abs(near)
     i = int(np.argmin(zeta))
     return complex(near[i]), float(zeta[i])
 
 
 def certificates() -> None:
-    print("\n## Certificate (stable; slowest mode [1/s]; least-damped arm mode [1/s], its damping ratio)")
+    print(
+        "\n## Certificate (stable; slowest mode [1/s]; the arm's lowest mode (5-30 rad/s) and the least-damped"
+        " mode of 5-120 rad/s [1/s], with their damping ratios)"
+    )
     for design in DESIGNS:
         for plant, params in PLANTS.items():
             c = closed_loop_eigenvalues(lambda _, d=design: controller(d), load_robot(params()))
             s = c.continuous[np.abs(np.abs(c.eigenvalues) - 1.0) > 3e-5]
             slow = s[np.argmax(s.real)]
             mode, zeta = arm_mode(c)
+            lowest, zeta_lowest = arm_mode(c, (5.0, 30.0))
             print(
                 f"| {design} | {plant} | {'stable' if c.stable else 'UNSTABLE'} | {slow.real:.2f} {slow.imag:+.2f}j"
-                f" | {mode.real:.2f} {abs(mode.imag):+.2f}j | {zeta:.3f} |"
+                f" | {lowest.real:.2f} {abs(lowest.imag):+.2f}j, ζ {zeta_lowest:.3f}"
+                f" | {mode.real:.2f} {abs(mode.imag):+.2f}j, ζ {zeta:.3f} |"
             )
 
 

@@ -219,7 +219,7 @@ class EnhancedController:
             cog_measured=self._cog_task.position.copy(),
             cog_command=cog_target,
             tau_reac=tau_reac,
-            qdd_ref=np.array([body_acc, *arm_acc]),
+            qdd_ref=solution.qdd_joints if self._arm_rows.start else np.array([body_acc, *arm_acc]),
             wheel_acc_ref=wheel_acc,
             x_cmd=drive[0],
             x_wheel=self._radius * wheel_angle,
