@@ -52,10 +52,8 @@ P_SIZE = 30
 
 W_CONTACT = 4  # entries of the contact summary in work
 FEATURE = 6  # entries per contact feature row: x, z, n_x, n_z, depth, normal force
-
-
-HEADER = 2
-INDEX = 7
+HEADER = 2  # nv, k
+INDEX = 7  # the joint velocity indices
 
 
 def entry_point(kernel: Callable, *examples: object) -> Callable:
