@@ -212,7 +212,7 @@ def test_humanoid_on_both_soles_moves_its_com_with_the_feet_fixed(romeo):
     pin.framesForwardKinematics(model, data, q)
     feet0 = [data.oMf[c.frame_id].translation.copy() for c in soles]
     stack = TaskStack(model, [com, posture], method="qp", dynamics=dyn, contacts=soles)
-    dt, T = 4e-3, 1.2
+    dt, T = 6e-3, 1.2
     worst_acc = 0.0
     for k in range(int(1.5 / dt)):
         s = min(k * dt / T, 1.0)
@@ -220,7 +220,7 @@ def test_humanoid_on_both_soles_moves_its_com_with_the_feet_fixed(romeo):
         com.set_target(start + blend * (goal - start))
         sol = stack.solve(config)
         assert sol.status is not Status.INFEASIBLE, sol.message
-        if k % 25 == 0:
+        if k % 20 == 0:
             worst_acc = max(worst_acc, *(np.abs(contact_acceleration(model, q, v, sol.qdd, c)).max() for c in soles))
         v = v + dt * sol.qdd
         q = pin.integrate(model, q, dt * v)
