@@ -35,6 +35,7 @@ from wbc_twmm.model import load_robot
 from wbc_twmm.outputs import MANIFEST, OutputPathError, OutputSet, check_output_folder
 from wbc_twmm.params import RobotParams
 from wbc_twmm.plant import Plant
+from wbc_twmm.report import compare_rrc, run_metrics
 from wbc_twmm.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,6 +162,9 @@ def closed_loop() -> tuple[Plant, WholeBodyController]:
         (lambda: RobotParams(arm=(1.0, 2.0, 3.0)), TypeError, r"RobotParams.arm\[0\]"),
         (lambda: RobotParams(contact="stiff"), TypeError, "RobotParams.contact"),
         (lambda: load_robot("nominal"), TypeError, "params"),
+        (lambda: run_metrics({"t": []}), TypeError, "log"),
+        (lambda: compare_rrc({"vibration_x": 1.0}, {}), ValueError, "with_rrc lacks vibration_z, arrival_time"),
+        (lambda: compare_rrc(None, {}), TypeError, "with_rrc"),
         (lambda: load_robot(urdf_path=3), TypeError, "urdf_path"),
     ],
 )
@@ -417,6 +421,22 @@ def test_an_interrupted_run_keeps_the_earlier_set_whole(earlier, tmp_path, stage
     assert digest(out) == before, "the earlier run-set changed"
     assert_complete_set(out)
     assert leftovers(out) == []
+
+
+def test_a_killed_run_leaves_the_earlier_set_and_the_next_run_cleans_up(earlier, tmp_path, capsys):
+    out = tmp_path / "rough_floor"
+    shutil.copytree(earlier, out)
+    before = digest(out)
+    proc = main_job(out, "--no-progress")
+    err = Reader(proc.stderr)
+    wait_for(_staged("with_rrc.json")(proc, err, out), proc, "the first log")
+    proc.kill()  # SIGKILL: no handler runs
+    proc.wait(timeout=60)
+    err.join()
+    proc.stdout.close()
+    assert digest(out) == before and leftovers(out) == [f".rough_floor.staging-{proc.pid}"]
+    code, _, _ = run_cli(capsys, "run", "rough-floor", "--out", str(out), "--duration", "1e-5")  # stops at once
+    assert code == 2 and digest(out) == before and leftovers(out) == []
 
 
 # -- the live viewer is a helper ------------------------------------------------------------------------------------

@@ -19,12 +19,22 @@ from .scenarios import metrics
 
 __all__ = ["compare_rrc", "format_table", "json_ready", "run_metrics"]
 
+_COMPARED = ("vibration_x", "vibration_z", "arrival_time")
+
 
 def run_metrics(log: RunLog) -> dict:
     """:func:`wbc_twmm.scenarios.metrics` plus ``t_end``, the last simulated time [s], and ``status_detail``.
 
     The metrics of a run that blew up (status ``nonfinite``) cover its samples before the first non-finite one.
+
+    Raises:
+        TypeError: ``log`` is not a RunLog.
+        ValueError: the log has no sample.
     """
+    if not isinstance(log, RunLog):
+        raise TypeError(f"run_metrics: log must be a RunLog, got {type(log).__name__}")
+    if log["t"].size == 0:
+        raise ValueError("run_metrics: the log has no sample")
     return {
         **metrics(finite_prefix(log)),
         "t_end": float(log["t"][-1]),
@@ -44,7 +54,17 @@ def compare_rrc(with_rrc: dict, without_rrc: dict) -> dict:
         100·(1 − with/without) (NaN when the run without RRC has no vibration); ``arrival_not_slower`` is ``True``
         if the run with RRC arrives no later than the one without (or only it arrives), ``False`` if it arrives
         later or only the run without RRC arrives, ``None`` if neither arrives.
+
+    Raises:
+        TypeError: an argument that is not a dict.
+        ValueError: a dict without ``vibration_x``, ``vibration_z`` or ``arrival_time`` (the message names it).
     """
+    for name, result in (("with_rrc", with_rrc), ("without_rrc", without_rrc)):
+        if not isinstance(result, dict):
+            raise TypeError(f"compare_rrc: {name} must be a dict of run metrics, got {type(result).__name__}")
+        missing = [k for k in _COMPARED if k not in result]
+        if missing:
+            raise ValueError(f"compare_rrc: {name} lacks {', '.join(missing)} (give run_metrics() of a run)")
 
     def reduction(key: str) -> float:
         return 100.0 * (1.0 - with_rrc[key] / without_rrc[key]) if without_rrc[key] > 0.0 else float("nan")
