@@ -118,16 +118,19 @@ def test_soles_hold_and_forces_balance_the_floating_base(romeo, method):
         assert broken == ("friction" in sol.message)
 
 
-def test_strict_priority_with_contacts_the_secondary_never_moves_the_primary(romeo):
+@pytest.mark.parametrize("method", ["qp", "nullspace"])
+def test_strict_priority_with_contacts_the_secondary_never_moves_the_primary(romeo, method):
     model = romeo.model
     config, com, posture, soles, dyn = humanoid_problem(romeo, seed=3, com_offset=(0.01, -0.01, -0.02))
     q, v = config.q, config.v
-    alone = TaskStack(model, [com], method="qp", dynamics=dyn, contacts=soles).solve(config)
+    alone = TaskStack(model, [com], method=method, dynamics=dyn, contacts=soles).solve(config)
     assert com_residual(model, q, v, alone.qdd, com) < 1e-8
     for wild in (0.0, 3.0):
         posture.set_target(q[7:] + wild * np.sin(np.arange(model.nq - 7)))
-        sol = TaskStack(model, [com, posture], method="qp", dynamics=dyn, contacts=soles).solve(config)
+        sol = TaskStack(model, [com, posture], method=method, dynamics=dyn, contacts=soles).solve(config)
         assert com_residual(model, q, v, sol.qdd, com) < 1e-8
+        for c in soles:  # the contacts stay above both
+            np.testing.assert_allclose(contact_acceleration(model, q, v, sol.qdd, c), 0.0, atol=1e-6)
         if wild:
             assert np.abs(sol.qdd - alone.qdd).max() > 1e-2  # the secondary really acted
 
