@@ -212,8 +212,7 @@ def simulate(
             except SensorFault as fault:
                 status, detail = "sensor_fault", str(fault)
                 break
-            for _ in range(substeps):
-                plant.step(command)
+            plant.advance(command, substeps)
             recorder.record(plant, controller, command)
             if on_tick is not None:
                 on_tick(plant, controller)
