@@ -75,8 +75,16 @@ Z_NOT_HALVED = (
 @pytest.mark.parametrize(
     "floor",
     [
-        pytest.param("default", marks=pytest.mark.xfail(strict=True, reason=Z_NOT_HALVED.format("48%", "default"))),
-        pytest.param("random", marks=pytest.mark.xfail(strict=True, reason=Z_NOT_HALVED.format("~48%", "random"))),
+        pytest.param(
+            "default",
+            marks=pytest.mark.xfail(strict=True, reason=Z_NOT_HALVED.format("48% (0.0359 vs 0.0689 mm)", "default")),
+        ),
+        pytest.param(
+            "random",
+            marks=pytest.mark.xfail(
+                strict=True, reason=Z_NOT_HALVED.format("44% (0.0387 vs 0.0694 mm)", "seed-7 random")
+            ),
+        ),
     ],
 )
 def test_enhanced_halves_the_vertical_vibration_of_the_paper_baseline(runs, floor):
