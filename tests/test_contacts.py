@@ -88,7 +88,7 @@ def com_residual(model, q, v, qdd, com):
     return float(np.linalg.norm(data.acom[0] - com.acceleration))
 
 
-@pytest.mark.parametrize("method", ["qp", "nullspace"])
+@pytest.mark.parametrize("method", ["qp", "nullspace", "qp-weighted"])
 def test_soles_hold_and_forces_balance_the_floating_base(romeo, method):
     model = romeo.model
     config, com, posture, soles, dyn = humanoid_problem(romeo)
@@ -99,9 +99,10 @@ def test_soles_hold_and_forces_balance_the_floating_base(romeo, method):
         np.testing.assert_allclose(contact_acceleration(model, q, v, sol.qdd, c), 0.0, atol=1e-6)
     gap = dynamics_gap(model, q, v, sol, soles)
     assert np.abs(gap).max() < 1e-6  # N or N·m: the base's acceleration comes from the contact forces
-    assert com_residual(model, q, v, sol.qdd, com) < 1e-8  # strict priority: the primary is met
-    if method == "qp":
-        assert sol.status is Status.SOLVED, sol.message
+    if method != "qp-weighted":  # the weighted QP trades the COM against the posture: no priority claimed
+        assert com_residual(model, q, v, sol.qdd, com) < 1e-8  # strict priority: the primary is met
+    if method in ("qp", "qp-weighted"):
+        assert sol.status is (Status.SOLVED if method == "qp" else Status.DEGRADED), sol.message
         weight = pin.computeTotalMass(model) * 9.81
         for c in soles:
             assert cone_violation(c, sol.contact_variables[c.name]) < 1e-9 * weight
