@@ -66,15 +66,16 @@ def _group_label(row: dict, group_by: str) -> str:
 
 
 def summarise(rows: Sequence[dict], group_by: str, seed: int = 0) -> dict:
-    """Per group of ``group_by`` (and ``"all"``): cases, fraction stayed up, RRC's mean reductions with 95% CIs.
+    """Per group of ``group_by`` (sorted; then ``"all"``): cases, fraction stayed up, RRC's mean reductions, 95% CIs.
 
     Returns:
         ``{group: {"cases", "stayed_up": {"with_rrc", "without_rrc"}, "pairs", "reduction": {metric: {"mean",
         "low", "high", "median", "min", "max"}}}}``; fractions in [0, 1], reductions in %.
     """
-    groups: dict[str, list[dict]] = defaultdict(list)
+    by_label: dict[str, list[dict]] = defaultdict(list)
     for row in rows:
-        groups[_group_label(row, group_by)].append(row)
+        by_label[_group_label(row, group_by)].append(row)
+    groups = {label: by_label[label] for label in sorted(by_label)}
     if len(groups) > 1:
         groups["all"] = list(rows)
     out = {}
