@@ -8,8 +8,9 @@ A push adds ω0 [rad/s] to the body rate θ̇0 at one instant (an angular impuls
 13 s. Both on a flat floor, so that the push is the only disturbance. "Survived" is a run that completed (|θ0|
 stayed below 0.5 rad). :func:`wbc_twmm.sweep.threshold.largest_survived` bisects ω0 per condition, all four
 conditions of a round in parallel on a local process pool; the rows are kept in ``OUT/push.sqlite``, so a rerun
-costs nothing. Prints the table that ``docs/results.md`` quotes and writes ``docs/figures/push_recovery.png``:
-the thresholds, and θ0(t) of the largest push survived in each condition.
+costs only the runs of the figure. Prints the table that ``docs/results.md`` quotes (with the largest tilt and the
+recovery time of the largest push survived: from the push until θ0 stays within 0.01 rad of the unpushed run's) and
+writes ``docs/figures/push_recovery.png``: the thresholds, and θ0(t) of the largest push survived in each condition.
 """
 
 import argparse
@@ -49,12 +50,19 @@ def main() -> None:
             return run_sweep(study, pool, store, workers=args.workers, progress=False)
 
         found = largest_survived("push", conditions, "push.rate", high=8.0, tolerance=args.tolerance, run=run)
-        print(f"{'condition':<24} {'largest survived [rad/s]':>25} {'fell at [rad/s]':>16} {'runs':>5}")
-        for label, t in found.items():
-            fell = "—" if t.fell is None else f"{t.fell:.3f}"
-            print(f"{label:<24} {t.survived:>25.3f} {fell:>16} {t.runs:>5}")
         cases = [Study("trace", fixed={**conditions[c], "push.rate": t.survived}).cases()[0] for c, t in found.items()]
-        logs = list(pool.map(simulate_case, cases))
+        calm = [{**case, "push.rate": 0.0} for case in cases]
+        logs = list(pool.map(simulate_case, cases + calm))
+    logs, calm_logs = logs[: len(cases)], logs[len(cases) :]
+    head = f"{'survived [rad/s]':>17} {'fell at [rad/s]':>16} {'runs':>5} {'tilt [rad]':>11} {'recovery [s]':>13}"
+    print(f"{'condition':<24} {head}")
+    for (label, t), log, reference, case in zip(found.items(), logs, calm_logs, cases, strict=True):
+        fell = "—" if t.fell is None else f"{t.fell:.3f}"
+        after = log["t"] >= case["push.time"]
+        off = (abs(log["theta_body"] - reference["theta_body"])[after] > 0.01).nonzero()[0]
+        recovery = log["t"][after][off[-1]] - case["push.time"] if off.size else 0.0
+        tilt = abs(log["theta_body"]).max()
+        print(f"{label:<24} {t.survived:>17.3f} {fell:>16} {t.runs:>5} {tilt:>11.3f} {recovery:>13.2f}")
     fig, (bars, traces) = plt.subplots(1, 2, figsize=(11, 4))
     labels = list(found)
     bars.barh(labels, [found[c].survived for c in labels], color=["C0", "C1", "C0", "C1"])
