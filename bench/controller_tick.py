@@ -1,15 +1,20 @@
-"""Median microseconds per whole-body controller tick, per stack method, and the closed loop's real-time factor.
+"""Microseconds per whole-body controller tick and per closed-loop control period, as ratios to ``pin.aba``.
 
-For each method ("paper", "nullspace", "qp"):
+Every figure is printed in µs and as a ratio to ``pin.aba`` on the two-wheel model (the plain call, the anchor of
+every ratio in ``bench/``), measured in the same run and interleaved round by round with the figure it divides, so
+that the VM's changing speed affects both alike; each ratio is the median over the rounds of the per-round ratio.
 
-1. a closed-loop run on the rough floor with the default drive profile (:func:`wbc_twmm.simulation.simulate`,
-   plant + controller + logging), timed as a whole: its real-time factor is simulated time / wall time. Every
-   ``WholeBodyController.update`` of the run is timed as well (median over the run: the tick as it runs in the loop);
-2. the run's measurements are replayed into a fresh controller, which reproduces the run's commands exactly (the
-   controller is deterministic): median µs per tick on a warm cache;
-3. a breakdown of the tick: the same replay, with a timer wrapped around each part the controller calls (its
-   observers, Configuration, tasks, stack, wheel stabiliser, ``pin.nonLinearEffects``); the rest of the tick is
-   the controller's own glue code.
+1. **controller tick** per method ("paper", "nullspace", "qp"): the measurements of a closed-loop rough-floor run
+   with the default drive (no QP bound is active on it) are replayed into a fresh controller each round (the
+   controller is deterministic, so it computes the run's commands again; the watchdog runs as in the loop); the
+   median µs per tick. A breakdown gives the part spent in Pinocchio's three calls (``nonLinearEffects``,
+   ``jacobianSubtreeCenterOfMass``, ``getJointJacobian``, timed alone on the replay's states); the rest is the
+   compiled kernels and the glue.
+2. **one 1 ms control period of the closed loop** (``simulate``: the measurement, the controller, 10 plant steps,
+   the log row), per method: a short rough-floor run per round, wall time per control tick.
+3. **numba compile and load**: a first process with an empty ``NUMBA_CACHE_DIR`` builds and ticks a controller of
+   every method, a stack and the observers (compiling every kernel), a second process does the same from that
+   cache; both print the seconds of the imports and of the first ticks.
 
 Equivalence check across versions (e.g. before and after an optimisation of the controller):
 
@@ -21,21 +26,23 @@ Equivalence check across versions (e.g. before and after an optimisation of the 
   the number of ticks whose stack status differs. Closed loops are never compared with each other (the quantised
   sensors amplify rounding differences); only the same measurements are fed to both versions.
 
-Run: ``python bench/controller_tick.py [--duration 12] [--repeat 3] [--save FILE | --check FILE]``.
+Run: ``python bench/controller_tick.py [--duration 12] [--rounds 7] [--no-compile-times] [--save FILE | --check FILE]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
-import types
-from collections import defaultdict
 
 import numpy as np
+import pinocchio as pin
 
-import wbc_twmm.controller as controller_module
 from wbc_twmm import load_robot
 from wbc_twmm.balance import DriveProfile
 from wbc_twmm.controller import METHODS, ControllerState, WholeBodyController
@@ -74,8 +81,29 @@ def closed_loop(method: str, duration: float) -> tuple[float, str, _RecordingCon
     return time.perf_counter() - t0, log.status, controller
 
 
-def replay(method: str, measurements: list[Measurement], reference: list[Command]) -> list[int]:
-    """Per-tick ns of a fresh controller fed the recorded measurements; checks it reproduces the commands."""
+class _Aba:
+    """``pin.aba`` on the two-wheel model at a plant state (the anchor of every ratio)."""
+
+    def __init__(self) -> None:
+        plant = Plant(load_robot(), terrain=rough_floor())
+        self.model = plant.robot.model
+        self.data = self.model.createData()
+        self.q, self.v, self.tau = plant.q.copy(), plant.v.copy(), np.zeros(self.model.nv)
+
+    def us(self, calls: int = 2000) -> float:
+        """Median µs per call over a few batches."""
+        model, data, q, v, tau = self.model, self.data, self.q, self.v, self.tau
+        batches = []
+        for _ in range(5):
+            t0 = _ns()
+            for _ in range(calls // 5):
+                pin.aba(model, data, q, v, tau)
+            batches.append((_ns() - t0) / (calls // 5) / 1e3)
+        return statistics.median(batches)
+
+
+def replay_us(method: str, measurements: list[Measurement], reference: list[Command]) -> float:
+    """Median µs per tick of a fresh controller fed the recorded measurements; checks it reproduces the commands."""
     controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
     times = []
     worst = 0.0
@@ -83,91 +111,93 @@ def replay(method: str, measurements: list[Measurement], reference: list[Command
         t0 = _ns()
         command = controller.update(m)
         times.append(_ns() - t0)
-        worst = max(worst, float(np.abs(command.arm_currents - ref.arm_currents).max()))
-        worst = max(worst, abs(command.wheel_current - ref.wheel_current))
+        worst = max(
+            worst,
+            float(np.abs(command.arm_currents - ref.arm_currents).max()),
+            abs(command.wheel_current - ref.wheel_current),
+        )
     if worst > 1e-9:
         print(f"  warning: replay of {method!r} differs from the closed-loop run by {worst:.3g} A")
-    return times
+    return statistics.median(times[1:]) / 1e3
 
 
-def _timer(fn, sink: list[int]):
-    def timed(*args, **kwargs):
+def pinocchio_us(measurements: list[Measurement], method: str) -> float:
+    """Median µs of the tick's three Pinocchio calls alone, at the states a replay visits."""
+    controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
+    model, data = controller._model, controller._model.createData()
+    body = model.getJointId("body")
+    states = []
+    for m in measurements[:: max(len(measurements) // 500, 1)]:
+        controller.update(m)
+        states.append((controller._q.copy(), controller._v.copy()))
+    times = []
+    for q, v in states:
         t0 = _ns()
-        result = fn(*args, **kwargs)
-        sink.append(_ns() - t0)
-        return result
-
-    return timed
-
-
-def breakdown(method: str, measurements: list[Measurement]) -> dict[str, float]:
-    """Median µs per tick of each part the controller calls, timed by wrapping those calls (not a copy of update).
-
-    Each wrapper adds its own call overhead, measured on an empty function and subtracted; "controller glue" is the
-    whole tick minus the parts (indexing, clipping, ControllerState, Command).
-    """
-    c = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
-    per_tick: dict[str, list[int]] = {name: [] for name in _PARTS}
-    sinks: dict[str, list[int]] = defaultdict(list)
-    wrapped = {
-        "pseudo-differentiators": [(c._arm_rate, "update_floats"), (c._wheel_rate, "update_floats")],
-        "drive profile sample": [(c.drive, "sample")],
-        "CoMTask.set_target": [(c._cog_task, "set_target")],
-        "Configuration.update": [(c._config, "update")],
-        "DOBs (arm + wheel)": [(c._arm_dob, "update_floats"), (c._wheel_dob, "update_floats")],
-        "RTOB": [(c._rtob, "update_floats")],
-        "RRC set_reaction_torque": [(c._rrc_task, "set_reaction_torque")],
-        "current bounds (qp)": [(c, "_set_current_bounds")],
-        "TaskStack.solve": [(c._stack, "solve")],
-        "wheel stabiliser": [(c._wheel, "demand"), (c._wheel, "update")],
-    }
-    for name, targets in wrapped.items():
-        for obj, attr in targets:
-            object.__setattr__(obj, attr, _timer(getattr(obj, attr), sinks[name]))
-    real_pin, real_check = controller_module.pin, controller_module._sensor_floats
-    pin_proxy = types.SimpleNamespace(**{k: getattr(real_pin, k) for k in dir(real_pin) if not k.startswith("__")})
-    pin_proxy.nonLinearEffects = _timer(real_pin.nonLinearEffects, sinks["pin.nonLinearEffects"])
-    controller_module.pin = pin_proxy
-    controller_module._sensor_floats = _timer(real_check, sinks["check measurement"])
-    overhead_sink: list[int] = []
-    empty = _timer(lambda: None, overhead_sink)
-    totals = []
-    try:
-        for m in measurements:
-            for sink in sinks.values():
-                sink.clear()
-            t0 = _ns()
-            c.update(m)
-            totals.append(_ns() - t0)
-            empty()
-            overhead = overhead_sink.pop()
-            parts = 0
-            for name in _PARTS[:-1]:
-                calls = sinks[name]
-                spent = sum(calls) - overhead * len(calls)
-                per_tick[name].append(spent)
-                parts += spent + 2 * overhead * len(calls)  # the wrappers' cost is not the controller's
-            per_tick["controller glue"].append(totals[-1] - parts)
-    finally:
-        controller_module.pin, controller_module._sensor_floats = real_pin, real_check
-    return {name: statistics.median(values) / 1e3 for name, values in per_tick.items()}
+        pin.nonLinearEffects(model, data, q, v)
+        pin.jacobianSubtreeCenterOfMass(model, data, q, body)
+        pin.getJointJacobian(model, data, body, pin.LOCAL_WORLD_ALIGNED)
+        times.append(_ns() - t0)
+    return statistics.median(times) / 1e3
 
 
-_PARTS = (
-    "check measurement",
-    "pseudo-differentiators",
-    "drive profile sample",
-    "CoMTask.set_target",
-    "Configuration.update",
-    "DOBs (arm + wheel)",
-    "pin.nonLinearEffects",
-    "RTOB",
-    "RRC set_reaction_torque",
-    "current bounds (qp)",
-    "TaskStack.solve",
-    "wheel stabiliser",
-    "controller glue",
-)
+def period_us(method: str, duration: float) -> tuple[float, str]:
+    """(µs per 1 ms control period of ``simulate``, status) on the rough floor with the drive profile."""
+    plant = Plant(load_robot(), terrain=rough_floor())
+    controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
+    t0 = _ns()
+    log = simulate(plant, controller, duration)
+    return (_ns() - t0) / 1e3 / len(log.arrays["t"]), log.status
+
+
+_FIRST_TICKS = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from wbc_twmm import load_robot
+from wbc_twmm.balance import DriveProfile
+from wbc_twmm.controller import METHODS, WholeBodyController
+from wbc_twmm.observers import BodyAngleEstimator, DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
+from wbc_twmm.plant import Command, Plant
+from wbc_twmm.stack import TaskStack
+from wbc_twmm.tasks import CoMTask, Configuration, ResonanceRatioTask
+robot = load_robot()
+plant = Plant(robot)
+t1 = time.perf_counter()
+for method in METHODS:
+    WholeBodyController(robot, method=method, drive=DriveProfile()).update(plant.measure())
+model = robot.model
+cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=1.0, kd=1.0)
+cog.set_target(np.zeros(2))
+rrc = ResonanceRatioTask(model, ("arm1", "arm2", "arm3"), kpn=1.0, kvn=1.0, kr=1.0, zero_joints=("body",))
+rrc.set_target(np.zeros(3))
+config = Configuration(model, robot.configuration(np.array([0.0, 0.6, -0.9, 0.4])))
+for method in ("paper", "nullspace"):
+    TaskStack(model, [cog, rrc], method=method, joints=("body", "arm1", "arm2", "arm3")).solve(config)
+PseudoDifferentiator(size=3).update(np.zeros(3))
+DisturbanceObserver(1.0, 1.0).update(1.0, 1.0)
+ReactionTorqueObserver(1.0, 1.0).update(1.0, 1.0, 0.0)
+BodyAngleEstimator(1.0).update(0.0, 0.0)
+DriveProfile().sample(2.0)
+plant.step(Command.zero())
+print(t1 - t0, time.perf_counter() - t1)
+"""
+
+
+def compile_times() -> None:
+    """Print the kernels' compile time (first process) and load time (second process), fresh numba cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        seconds = []
+        for _ in range(2):
+            out = subprocess.run([sys.executable, "-c", _FIRST_TICKS], env=env, capture_output=True, text=True)
+            if out.returncode != 0:
+                raise RuntimeError(out.stderr)
+            seconds.append([float(x) for x in out.stdout.split()])
+    print(
+        f"first ticks of every controller method, the stack, the observers and a plant step in a new process:\n"
+        f"  {seconds[0][1]:.2f} s compiling the kernels (empty cache), {seconds[1][1]:.2f} s loading them (second "
+        f"process); the imports (numba's included) and the model {seconds[1][0]:.2f} s"
+    )
 
 
 _CASES = {
@@ -252,8 +282,10 @@ def check_reference(path: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--duration", type=float, default=12.0, help="closed-loop run length [s]")
-    parser.add_argument("--repeat", type=int, default=3, help="replays per method (the best median is kept)")
+    parser.add_argument("--duration", type=float, default=12.0, help="closed-loop run length for the replays [s]")
+    parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds per figure")
+    parser.add_argument("--period-duration", type=float, default=2.0, help="closed-loop run per round [s]")
+    parser.add_argument("--no-compile-times", action="store_true", help="skip the compile/load measurement")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--save", metavar="FILE", help="store closed-loop runs of the current code for --check")
     group.add_argument("--check", metavar="FILE", help="compare the current code with a --save file")
@@ -264,24 +296,51 @@ def main() -> None:
     if args.check:
         check_reference(args.check)
         return
-    rows = []
-    parts = {}
+    aba = _Aba()
+    aba.us()
+    runs = {}
     for method in METHODS:
-        wall, status, controller = closed_loop(method, args.duration)
-        ticks = controller.measurements
-        in_loop = statistics.median(controller.tick_ns) / 1e3
-        replayed = min(statistics.median(replay(method, ticks, controller.commands)) for _ in range(args.repeat)) / 1e3
-        simulated = len(ticks) * controller.gains.period
-        rows.append((method, in_loop, replayed, wall, simulated / wall, status, len(ticks)))
-        parts[method] = breakdown(method, ticks)
-    print(f"WholeBodyController.update, rough floor + DriveProfile(), {args.duration:g} s closed loop")
-    print(f"{'method':<10}{'µs/tick loop':>14}{'µs/tick replay':>16}{'run [s]':>10}{'real-time':>11}  status (ticks)")
-    for method, in_loop, replayed, wall, rtf, status, n in rows:
-        print(f"{method:<10}{in_loop:>14.1f}{replayed:>16.1f}{wall:>10.2f}{rtf:>10.1f}x  {status} ({n})")
-    print("\nbreakdown: median µs per tick and part (replay, wrapped calls; medians do not add up exactly)")
-    print(f"{'part':<28}" + "".join(f"{m:>11}" for m in METHODS))
-    for name in _PARTS:
-        print(f"{name:<28}" + "".join(f"{parts[m][name]:>11.2f}" for m in METHODS))
+        _, status, controller = closed_loop(method, args.duration)
+        runs[method] = (controller.measurements, controller.commands, status)
+    rows = {}
+    for method in METHODS:
+        ticks, commands, status = runs[method]
+        samples = []
+        for _ in range(args.rounds):
+            a = aba.us()
+            us = replay_us(method, ticks, commands)
+            samples.append((a, us, us / a))
+        pin_us = pinocchio_us(ticks, method)
+        pin_ratio = pin_us / statistics.median(s[0] for s in samples)
+        loop = []
+        for _ in range(max(args.rounds // 2, 2)):
+            a = aba.us()
+            us, loop_status = period_us(method, args.period_duration)
+            loop.append((a, us, us / a))
+        rows[method] = (samples, pin_us, pin_ratio, loop, status, loop_status, len(ticks))
+    median = statistics.median
+    targets = {"paper": 5, "nullspace": 6, "qp": 8}
+    print(
+        f"WholeBodyController.update, rough floor + DriveProfile(), {args.duration:g} s replayed, {args.rounds} rounds"
+    )
+    print(f"{'method':<10}{'aba µs':>8}{'tick µs':>9}{'tick/aba':>10}{'target':>8}{'of which Pinocchio':>22}  run")
+    for method, (samples, pin_us, pin_ratio, _, status, _, n) in rows.items():
+        a, us, ratio = (median(s[i] for s in samples) for i in range(3))
+        print(
+            f"{method:<10}{a:>8.2f}{us:>9.2f}{ratio:>9.2f}x{targets[method]:>7}x{pin_us:>12.2f} µs = {pin_ratio:.2f}x"
+            f"  {status} ({n} ticks)"
+        )
+    print(
+        f"\none 1 ms control period of simulate() (measurement + controller + 10 plant steps + log row), "
+        f"{args.period_duration:g} s runs"
+    )
+    print(f"{'method':<10}{'aba µs':>8}{'period µs':>11}{'period/aba':>12}{'target':>8}{'real time':>11}  status")
+    for method, (_, _, _, loop, _, loop_status, _) in rows.items():
+        a, us, ratio = (median(s[i] for s in loop) for i in range(3))
+        print(f"{method:<10}{a:>8.2f}{us:>11.1f}{ratio:>11.1f}x{25:>7}x{1000.0 / us:>10.1f}x  {loop_status}")
+    if not args.no_compile_times:
+        print()
+        compile_times()
 
 
 if __name__ == "__main__":

@@ -1,4 +1,7 @@
-"""Median microseconds per task-stack tick (Configuration.update + TaskStack.solve), per method.
+"""Median microseconds per task-stack tick (Configuration.update + TaskStack.solve), per method, and ratios to aba.
+
+Every figure is printed in µs and as a ratio to ``pin.aba`` on the two-wheel model (the anchor of every ratio in
+``bench/``), timed the same way just before it in the same run, so that the VM's changing speed affects both alike.
 
 Robots: the two-wheel mobile manipulator (COG task over θ0..θ3 relative to the axle + resonance ratio task on the
 arm, eq 31-37) and the Panda of example-robot-data (whole-body COM task + posture task on the 7 arm joints).
@@ -11,7 +14,8 @@ importable. It is not a dependency of wbc_twmm; install it aside, without touchi
 
     python -m pip install --no-deps --target /work/pinkpkg pin-pink
 
-Run: ``python bench/stack_tick.py [--ticks N]``.
+Run: ``python bench/stack_tick.py [--ticks N]``. ``--check`` only prints the largest differences between the
+library's solutions and the hand-fused one and the QP solver (no timing).
 """
 
 from __future__ import annotations
@@ -53,6 +57,35 @@ def median_us(fn, states: list[tuple[np.ndarray, np.ndarray]], ticks: int) -> fl
             times.append(time.perf_counter_ns() - t0)
         best = min(best, statistics.median(times))
     return best / 1e3
+
+
+def aba_tick(case) -> tuple:
+    """(tick, states): ``pin.aba`` on the two-wheel model at the case's states (zero torque)."""
+    model, _, _, states = case
+    data = model.createData()
+    tau = np.zeros(model.nv)
+
+    def tick(q, v):
+        pin.aba(model, data, q, v, tau)
+
+    return tick, states
+
+
+class _Anchor:
+    """µs of ``pin.aba`` measured just before each figure; the figure's ratio to it."""
+
+    def __init__(self, case, ticks: int) -> None:
+        self._tick, self._states = aba_tick(case)
+        self._ticks = ticks
+        self.samples: list[float] = []
+
+    def ratio(self, us: float, aba_us: float) -> str:
+        return f"{us:.1f} µs = {us / aba_us:.2f}x aba"
+
+    def now(self) -> float:
+        us = median_us(self._tick, self._states, self._ticks)
+        self.samples.append(us)
+        return us
 
 
 def twmm_case():
@@ -202,21 +235,37 @@ def time_pink(ticks: int) -> tuple[float | None, str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ticks", type=int, default=5000)
+    parser.add_argument("--check", action="store_true", help="print the solutions' differences only")
     args = parser.parse_args()
     cases = {"two-wheel (COG + RRC)": twmm_case(), "panda (COM + posture)": panda_case()}
-    results = {name: {m: time_stack(case, m, args.ticks) for m in METHODS} for name, case in cases.items()}
-    header = f"{'robot / tasks':<24}" + "".join(f"{m:>13}" for m in METHODS)
-    print("median µs per tick (Configuration.update + TaskStack.solve)")
-    print(header)
+    if args.check:
+        for name, case in cases.items():
+            print(f"{name}: max |qp shortcut − solver| = {shortcut_gap(case):.1e} rad/s²")
+        print(
+            f"two-wheel paper: max |hand-fused − library| = {fused_floor(cases['two-wheel (COG + RRC)'])[1]:.1e} rad/s²"
+        )
+        return
+    anchor = _Anchor(cases["two-wheel (COG + RRC)"], args.ticks)
+    results = {}
+    for name, case in cases.items():
+        results[name] = {}
+        for m in METHODS:
+            a = anchor.now()
+            results[name][m] = (time_stack(case, m, args.ticks), a)
+    print("median µs per tick (Configuration.update + TaskStack.solve), and x pin.aba of the two-wheel model")
+    print(f"{'robot / tasks':<24}" + "".join(f"{m:>20}" for m in METHODS))
     for name, row in results.items():
-        print(f"{name:<24}" + "".join(f"{row[m]:>13.1f}" for m in METHODS))
+        print(f"{name:<24}" + "".join(f"{f'{us:.1f} µs = {us / a:.2f}x':>20}" for us, a in row.values()))
+    print(f"pin.aba of the two-wheel model in this run: {statistics.median(anchor.samples):.2f} µs (median)")
     print("qp without the shortcut (the solver on every tick; no bound is active on these trajectories):")
     for name, case in cases.items():
+        a = anchor.now()
         us = time_stack(case, "qp", args.ticks, shortcut=False)
-        print(f"  {name:<24}{us:>9.1f} µs, max |shortcut − solver| = {shortcut_gap(case):.1e} rad/s²")
+        print(f"  {name:<24}{anchor.ratio(us, a):>24}, max |shortcut − solver| = {shortcut_gap(case):.1e} rad/s²")
+    a = anchor.now()
     floor_us, floor_gap = fused_floor(cases["two-wheel (COG + RRC)"])
     print(
-        f"hand-fused two-wheel paper tick (numpy + Pinocchio floor, not a library path): {floor_us:.1f} µs,"
+        f"hand-fused two-wheel paper tick (numpy + Pinocchio floor, not a library path): {anchor.ratio(floor_us, a)},"
         f" max |fused − library| = {floor_gap:.1e} rad/s²"
     )
     pink_us, label = time_pink(args.ticks)
@@ -225,7 +274,7 @@ def main() -> None:
     else:
         ours = results["panda (COM + posture)"]
         print(f"{label}: {pink_us:.1f} µs")
-        print("pink / ours on the Panda: " + ", ".join(f"{m} x{pink_us / ours[m]:.1f}" for m in METHODS))
+        print("pink / ours on the Panda: " + ", ".join(f"{m} x{pink_us / ours[m][0]:.1f}" for m in METHODS))
 
 
 if __name__ == "__main__":

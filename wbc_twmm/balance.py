@@ -114,17 +114,12 @@ class DriveProfile:
             raise ValueError(f"DriveProfile.duration must be positive, got {self.duration!r}")
 
     def sample(self, t: float) -> tuple[float, float, float, float]:
-        """(x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) of the command at time ``t``."""
-        s = min(max((t - self.start) / self.duration, 0.0), 1.0)
-        if s <= 0.0 or s >= 1.0:
-            return self.distance * s, 0.0, 0.0, 0.0
-        T = self.duration
-        shape = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
-        rate = 30.0 * s**2 * (1.0 - s) ** 2 / T
-        acceleration = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / T**2
-        jerk = 60.0 * (1.0 - 6.0 * s + 6.0 * s**2) / T**3
-        d = self.distance
-        return d * shape, d * rate, d * acceleration, d * jerk
+        """(x [m], ẋ [m/s], ẍ [m/s²], x⃛ [m/s³]) of the command at time ``t``.
+
+        The quintic x = d·(10s³ − 15s⁴ + 6s⁵), s = (t − start)/duration clipped to [0, 1], and its derivatives,
+        computed by :func:`wbc_twmm._observer_kernels.drive_sample`.
+        """
+        return _kernels().drive_sample(self.distance, self.duration, self.start, float(t))
 
     @property
     def end(self) -> float:
@@ -134,6 +129,9 @@ class DriveProfile:
 
 class WheelStabiliser:
     """The wheel's acceleration reference from the body angle and the drive command (module docstring).
+
+    The arithmetic of each tick is :mod:`wbc_twmm._observer_kernels`' ``wheel_update``, ``wheel_demand`` and
+    ``drive_feedback`` (the controller's fused tick calls the same kernels on this object's arrays).
 
     Args:
         gains: K_pd, K_vd, K_px, K_vx, K_ix, K_p, K_v and the period.
@@ -146,32 +144,69 @@ class WheelStabiliser:
     """
 
     def __init__(self, gains: Gains, wheel_radius: float, interaction: np.ndarray, lean_angle: float = 0.0) -> None:
+        k = _kernels()
         self.gains = gains
-        self.radius = wheel_radius
         self.interaction = np.asarray(interaction, dtype=float)
-        self._interaction = self.interaction.tolist()  # the per-tick dot product runs on floats
-        self._gains = (gains.kpd, gains.kvd, gains.kp, gains.kv, gains.period)  # read every tick (gains are frozen)
-        self._high_pass = (gains.kvd_hf, -math.expm1(-gains.kvd_hf_corner * gains.period))  # exact for a held input
+        params = np.zeros(k.WHEEL_PARAMS)
+        params[[k.KPD, k.KVD, k.KP, k.KV, k.PERIOD]] = gains.kpd, gains.kvd, gains.kp, gains.kv, gains.period
+        params[[k.KPX, k.KVX, k.KIX, k.KPA, k.KIA]] = gains.kpx, gains.kvx, gains.kix, gains.kpa, gains.kia
+        params[k.KVD_HF] = gains.kvd_hf
+        params[k.CORNER_STEP] = -math.expm1(-gains.kvd_hf_corner * gains.period)  # exact for a held input
+        self._params, self._index = params, k
+        self.radius = wheel_radius
         self.lean_angle = lean_angle
-        self.angle_command = 0.0
-        self.rate_command = 0.0
-        self.position_error_integral = 0.0
-        self.body_rate_lowpass = 0.0  # low-pass of θ̇0 − θ̇0cmd at ω_c; the high-pass is its complement
+        self._state = np.zeros(4)  # θw_cmd, θ̇w_cmd, ∫(x − x_cmd)dt, body-rate low-pass (see state_vector)
+        self._update, self._demand, self._feedback = k.wheel_update, k.wheel_demand, k.drive_feedback
+
+    @property
+    def radius(self) -> float:
+        """The rolling radius of the odometry x = radius·θw [m]."""
+        return float(self._params[self._index.RADIUS])
+
+    @radius.setter
+    def radius(self, value: float) -> None:
+        self._params[self._index.RADIUS] = value
+
+    @property
+    def lean_angle(self) -> float:
+        """θ0cmd per unit forward acceleration [rad per m/s²]."""
+        return float(self._params[self._index.LEAN])
+
+    @lean_angle.setter
+    def lean_angle(self, value: float) -> None:
+        self._params[self._index.LEAN] = value
+
+    def _state_field(index: int, doc: str):  # noqa: N805
+        def get(self) -> float:
+            return float(self._state[index])
+
+        def put(self, value: float) -> None:
+            self._state[index] = value
+
+        return property(get, put, doc=doc)
+
+    angle_command = _state_field(0, "θw_cmd of eq 44 [rad].")
+    rate_command = _state_field(1, "θ̇w_cmd of eq 43 [rad/s].")
+    position_error_integral = _state_field(2, "∫(x − x_cmd)dt [m·s].")
+    body_rate_lowpass = _state_field(3, "Low-pass of θ̇0 − θ̇0cmd at ω_c [rad/s]; the high-pass is its complement.")
+    del _state_field
 
     def reset(self, wheel_angle: float, wheel_rate: float = 0.0) -> None:
         """Start the integrated command (eq 43) at the wheel's present state, with the body at rest."""
-        self.angle_command, self.rate_command = wheel_angle, wheel_rate
-        self.position_error_integral = 0.0
-        self.body_rate_lowpass = 0.0
+        self._state[:] = (wheel_angle, wheel_rate, 0.0, 0.0)
 
     def state_vector(self) -> np.ndarray:
         """θw_cmd [rad], θ̇w_cmd [rad/s] (eq 43), ∫(x − x_cmd)dt [m·s] and the body-rate low-pass [rad/s]."""
-        return np.array([self.angle_command, self.rate_command, self.position_error_integral, self.body_rate_lowpass])
+        return self._state.copy()
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Restore a :meth:`state_vector`."""
-        self.angle_command, self.rate_command = float(state[0]), float(state[1])
-        self.position_error_integral, self.body_rate_lowpass = float(state[2]), float(state[3])
+        self._state[:] = np.asarray(state, dtype=float)[:4]
+
+    def _adopt(self, buffer: np.ndarray) -> None:
+        """Keep the state in ``buffer`` (a view of the controller's array), starting from now."""
+        buffer[:] = self._state
+        self._state = buffer
 
     def demand(
         self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]
@@ -187,17 +222,7 @@ class WheelStabiliser:
             wheel_rate: absolute θ̇w [rad/s].
             drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
         """
-        g = self.gains
-        x_cmd, v_cmd, acceleration, jerk = drive
-        error, rate = self._drive_error(wheel_angle, wheel_rate, drive)
-        integral = self.position_error_integral
-        return x_cmd, v_cmd, acceleration - g.kpa * error - g.kia * integral, jerk - g.kpa * rate - g.kia * error
-
-    def _drive_error(
-        self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]
-    ) -> tuple[float, float]:
-        """(x − x_cmd [m], ẋ − ẋ_cmd [m/s]) with x = radius·θw."""
-        return self.radius * wheel_angle - drive[0], self.radius * wheel_rate - drive[1]
+        return self._demand(self._params, self._state, float(wheel_angle), float(wheel_rate), *map(float, drive))
 
     def drive_feedback(self, wheel_angle: float, wheel_rate: float, drive: tuple[float, float, float, float]) -> float:
         """Wheel acceleration feedback on the drive error [rad/s²], x = R·θw; advances the error's integral.
@@ -212,10 +237,8 @@ class WheelStabiliser:
             wheel_rate: absolute θ̇w [rad/s].
             drive: (x_cmd [m], ẋ_cmd [m/s], ẍ_cmd [m/s²], x⃛_cmd [m/s³]) of the drive profile.
         """
-        g = self.gains
-        error, rate = self._drive_error(wheel_angle, wheel_rate, drive)
-        self.position_error_integral += g.period * error
-        return g.kpx * error + g.kvx * rate + g.kix * self.position_error_integral
+        x_cmd, v_cmd = float(drive[0]), float(drive[1])
+        return self._feedback(self._params, self._state, float(wheel_angle), float(wheel_rate), x_cmd, v_cmd)
 
     def update(
         self,
@@ -237,23 +260,17 @@ class WheelStabiliser:
                 :meth:`demand`.
             arm_acceleration: the arm's acceleration references (θ̈1..θ̈3) [rad/s²] of this tick.
         """
-        kpd, kvd, kp, kv, period = self._gains
-        _, _, acceleration, jerk = drive
-        lean = self.lean_angle
-        rate_error = body_rate - lean * jerk
-        kvd_hf, corner_step = self._high_pass
-        # s/(s + ω_c) on the rate error. The low-pass runs also when K_vd,hf = 0: the certificate then sees a
-        # decaying state instead of a neutral one (an eigenvalue of exactly 1).
-        high_pass = rate_error - self.body_rate_lowpass
-        self.body_rate_lowpass += corner_step * high_pass
-        balance = (
-            kpd * (body_angle - lean * acceleration)
-            + kvd * rate_error
-            + kvd_hf * high_pass
-            + acceleration / self.radius
-            + self.drive_feedback(wheel_angle, wheel_rate, drive)
-            + sum([c * a for c, a in zip(self._interaction, arm_acceleration, strict=True)])
-        )
-        self.rate_command = rate_command = self.rate_command + period * balance  # eq 43
-        self.angle_command = angle_command = self.angle_command + period * rate_command
-        return balance + kp * (angle_command - wheel_angle) + kv * (rate_command - wheel_rate)
+        arm = np.asarray(arm_acceleration, dtype=float)
+        if arm.shape != self.interaction.shape:
+            raise ValueError(f"arm_acceleration must have shape {self.interaction.shape}, got {arm.shape}")
+        return self._update(
+            self._params, self.interaction, self._state, float(body_angle), float(body_rate), float(wheel_angle),
+            float(wheel_rate), *map(float, drive), arm,
+        )  # fmt: skip
+
+
+def _kernels():
+    """The compiled kernels of the drive profile and the wheel stabiliser (imports numba on first use)."""
+    from . import _observer_kernels
+
+    return _observer_kernels

@@ -23,6 +23,18 @@ One tick, every control period Ts (1 ms by default), from a :class:`~wbc_twmm.pl
 5. acceleration control: current = (Mn·q̈ref + τ̂dis)/Ktn per motor, saturated at the current limit.
 
 ``rrc=False`` is the paper's baseline: the same controller with K_r = 0.
+
+The tick runs as three compiled kernels around Pinocchio's three calls (``pin.nonLinearEffects``,
+``pin.jacobianSubtreeCenterOfMass``, ``pin.getJointJacobian``, on Data objects kept for the controller's life):
+:mod:`wbc_twmm._controller_kernels`. It does not go through ``TaskStack.solve`` (its task objects, checks and
+status cost more than the arithmetic), but it calls the very kernels the tasks and the stack call: the COG task's
+eq 33 (``tasks._kernels.com_task_update``, which :class:`~wbc_twmm.tasks.CoMTask` calls), the RRC reference eq 37
+(``rrc_law``, which :class:`~wbc_twmm.tasks.ResonanceRatioTask` calls), the stack's eq 30/31/29 solve
+(``prioritised_solve``, which ``TaskStack._solve_fast`` calls), and the observers' and the wheel stabiliser's
+kernels on their own state arrays (the controller lends each a view of its buffer). When the primary task needs
+the damped inverse or a QP bound is active, that tick is solved by the controller's
+:class:`~wbc_twmm.stack.TaskStack` on the same tasks. A stale-sensor watchdog (:mod:`wbc_twmm.watchdog`) checks
+every measurement first. :attr:`WholeBodyController.last` is built from the buffer only when read.
 """
 
 from __future__ import annotations
@@ -44,10 +56,12 @@ from .gains import Gains, designed
 from .model import BODY_ARM_JOINTS, TwmmRobot
 from .observers import BodyAngleEstimator, DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
 from .params import ARM_JOINTS
-from .plant import Command, Measurement
+from .plant import Command, Measurement, SensorParams
 from .stack import Status, TaskStack
 from .tasks import CoMTask, Configuration, JointLimits, ResonanceRatioTask
-from .tasks.joints import as_slice
+from .watchdog import SensorFault, StaleSensorWatchdog, WatchdogSettings
+
+__all__ = ["METHODS", "ControllerState", "SensorFault", "WholeBodyController"]
 
 METHODS = ("paper", "nullspace", "qp")
 """Stack methods the controller offers."""
@@ -58,16 +72,8 @@ QP_MAX_ITER = 100
 """Iteration limit per QP and tick. With bounds active, a 1e-10 tolerance made single solves run for seconds."""
 
 
-_STANDING = (0.0, 0.0, 0.0, 0.0)
-"""The drive command (x, ẋ, ẍ, x⃛) without a drive profile."""
-
-
 _STATUS_TEXT = {status: status.value for status in Status}
 """The stack's status words (a dict lookup is cheaper than ``Status.value``)."""
-
-
-class SensorFault(ValueError):
-    """A measurement the controller cannot use (a non-finite value); the message names the channel."""
 
 
 @dataclass(frozen=True)
@@ -108,6 +114,10 @@ class WholeBodyController:
         arm_posture: null-space posture command (θ1, θ2, θ3) [rad]; the nominal arm pose by default.
         wheel_inertia: nominal inertia of the wheel's acceleration loop [kg·m²];
             :func:`wbc_twmm.balance.wheel_motor_inertia` at the nominal pose by default.
+        sensors: the sensor model the stale-sensor watchdog's thresholds come from (encoder steps, noise);
+            :class:`~wbc_twmm.plant.SensorParams` ``()`` by default.
+        watchdog: the watchdog's margins (:class:`~wbc_twmm.watchdog.WatchdogSettings`); set
+            ``controller.watchdog.enabled = False`` to switch it off.
 
     Raises:
         ValueError: an unknown method or bad gains.
@@ -124,6 +134,8 @@ class WholeBodyController:
         cog_command: np.ndarray | None = None,
         arm_posture: np.ndarray | None = None,
         wheel_inertia: float | None = None,
+        sensors: SensorParams | None = None,
+        watchdog: WatchdogSettings | None = None,
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -162,8 +174,6 @@ class WholeBodyController:
         self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
         self._rrc_task.set_target(self.arm_posture)
         self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
-        self._reach = self._arm_kt * self._arm_limit / self._arm_inertia  # largest |q̈| the current allows
-        self._bounds = (np.full(4, -np.inf), np.full(4, np.inf))
         self._stack = TaskStack(
             model,
             [self._cog_task, self._rrc_task],
@@ -174,113 +184,174 @@ class WholeBodyController:
             eps_abs=QP_TOLERANCE,
             max_iter=QP_MAX_ITER,
         )
+        self.watchdog = StaleSensorWatchdog(robot, self._wheel_inertia, sensors, ts, g.differentiator_cutoff, watchdog)
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
-        self._q_cols, self._v_cols = as_slice(robot.q_body_arm), as_slice(robot.v_body_arm)
-        self._q_arm, self._v_arm = as_slice(robot.q_body_arm[1:]), as_slice(robot.v_arm)
-        self._model, self._nle_data = model, model.createData()
-        # Per-tick constants as Python floats: the tick's arithmetic on 1-4 numbers runs faster on floats.
-        self._arm_floats = tuple((a.rotor_inertia, a.torque_constant, a.current_limit) for a in p.arm)
-        self._stiffness_floats = self._stiffness.tolist()
-        self._cog_x, self._cog_z = self.cog_command.tolist()
-        self._cog_target = self.cog_command
-        self._cog_drive_terms: tuple[float, float] | None = None  # (ẍ, x⃛) of the COG task's target
-        self._demands_acceleration = g.kpa != 0.0 or g.kia != 0.0
-        self._tau_int_calibration = [0.0, 0.0, 0.0]  # static τint error found at the first tick (see _start)
-        self._started = False
-        self.last: ControllerState | None = None
+        self._model, self._nle_data, self._jac_data = model, model.createData(), model.createData()
+        self._body = model.getJointId("body")
+        self._com, self._origin = self._jac_data.com[self._body], self._jac_data.oMi[self._body].translation  # views
+        self._no_drift = np.zeros(2)
+        self._buffer, self._indices = self._build_buffer(robot, model)
+        self._ticks = 0
+        self._status = Status.SOLVED.value
+        self._last: tuple[int, ControllerState | None] = (0, None)
+
+    def _build_buffer(self, robot: TwmmRobot, model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
+        """The fused tick's parameter/state/work buffer and index array (layout: :mod:`._controller_kernels`)."""
+        from . import _controller_kernels as k
+
+        self._k = k
+        B = np.zeros(k.SIZE)
+
+        def put(name: str, value) -> None:
+            B[k.block(name)] = value
+
+        g = self.gains
+        put("ARM_ALPHA", self._arm_rate._alpha)
+        put("ARM_BETA", self._arm_rate._beta)
+        put("WHEEL_ALPHA", self._wheel_rate._alpha)
+        put("WHEEL_BETA", self._wheel_rate._beta)
+        for prefix, dob in (("DOB", self._arm_dob), ("RTOB", self._rtob), ("WDOB", self._wheel_dob)):
+            for name, value in zip(("DECAY", "GAIN", "KT", "MR"), dob._constants, strict=True):
+                put(f"{prefix}_{name}", value)
+        put("RTOB_VISCOUS", self._rtob.viscous_friction)
+        if self._attitude is not None:
+            put("ATT", (self._attitude.period, *self._attitude._gains, self._attitude.gravity))
+        put("WHEEL", self._wheel._params)
+        put("INTERACTION", self._wheel.interaction)
+        if self.drive is not None:
+            put("DRIVE", (self.drive.distance, self.drive.duration, self.drive.start))
+        put("COG", (*self.cog_command, self._lean))
+        put("COG_KP", self._cog_task.kp)
+        put("COG_KD", self._cog_task.kd)
+        rrc = self._rrc_task
+        put("RRC_KP", rrc.kp)
+        put("RRC_KD", rrc.kd)
+        put("RRC_KR", rrc.kr)
+        put("RRC_QCMD", rrc._target[0])
+        put("RRC_VCMD", rrc._target[1])
+        put("W_INV", 1.0 / np.array(g.weights))
+        put("EPS2", self._stack.threshold**2)
+        put("STIFFNESS", self._stiffness)
+        put("ARM_INERTIA", self._arm_inertia)
+        put("ARM_KT", self._arm_kt)
+        put("ARM_LIMIT", self._arm_limit)
+        put("REACH", self._arm_kt * self._arm_limit / self._arm_inertia)  # the largest |q̈| the current allows
+        put("WHEEL_INERTIA", self._wheel_inertia)
+        put("WHEEL_KT", self._wheel_kt)
+        put("WHEEL_LIMIT", self._wheel_limit)
+        put("ODOMETRY_RADIUS", self._radius)
+        put("HAS_DRIVE", self.drive is not None)
+        put("HAS_ATTITUDE", self._attitude is not None)
+        put("APPARENT_VERTICAL", g.inclinometer_apparent_vertical)
+        put("DEMAND", g.kpa != 0.0 or g.kia != 0.0)
+        put("METHOD", {"paper": k.METHOD_PAPER, "nullspace": k.METHOD_NULLSPACE, "qp": k.METHOD_QP}[self.method])
+        for name, observer in self._owned_states():
+            observer._adopt(B[k.block(name)])
+        ix = np.zeros(k.I_SIZE, dtype=np.int64)
+        ix[k.I_Q_COLS : k.I_Q_COLS + 4] = robot.q_body_arm
+        ix[k.I_V_COLS : k.I_V_COLS + 4] = robot.v_body_arm
+        ix[k.I_Q_ARM : k.I_Q_ARM + 3] = robot.q_body_arm[1:]
+        ix[k.I_V_ARM : k.I_V_ARM + 3] = robot.v_arm
+        ix[k.I_RRC_Q : k.I_RRC_Q + 4] = np.arange(model.nq)[rrc._index_q]
+        ix[k.I_RRC_V : k.I_RRC_V + 4] = np.arange(model.nv)[rrc._index_v]
+        ix[k.I_TO_STACK : k.I_TO_STACK + 4] = self._stack.levels[1].to_stack_order
+        ix[k.I_COG_ROWS : k.I_COG_ROWS + 2] = self._cog_task._row_index
+        if not np.array_equal(self._stack.joints.idx_v, robot.v_body_arm):
+            raise ValueError("the stack's joints must be (body, arm1, arm2, arm3)")  # BODY_ARM_JOINTS, by design
+        return B, ix
+
+    def _owned_states(self) -> list[tuple[str, object]]:
+        """(buffer block, object) of every state array the fused tick advances."""
+        owned = [
+            ("S_ARM_PD", self._arm_rate),
+            ("S_WHEEL_PD", self._wheel_rate),
+            ("S_DOB", self._arm_dob),
+            ("S_RTOB", self._rtob),
+            ("S_WDOB", self._wheel_dob),
+            ("S_WHEEL", self._wheel),
+        ]
+        return owned if self._attitude is None else [*owned, ("S_ATT", self._attitude)]
 
     # -- one tick --------------------------------------------------------------------------------------------
     def update(self, m: Measurement) -> Command:
         """One control tick: the motor currents for the next period.
 
         Raises:
-            SensorFault: a non-finite sensor value (the robot should be stopped; see ``docs/controller.md``).
+            SensorFault: a non-finite or stale sensor value, naming the channel (the robot should be stopped; see
+                ``docs/controller.md``).
         """
-        angles, currents = _sensor_floats(m)
-        drive = _STANDING if self.drive is None else self.drive.sample(m.t)
-        theta0, rate0 = m.body_angle, m.body_rate
-        if self._attitude is not None:
-            theta0, rate0 = self._estimate_body_angle(theta0, rate0, drive[2])
-        motor_rate = self._arm_rate.update_floats(angles)
-        wheel_motor_rate = self._wheel_rate.update_floats([m.wheel_angle])[0]
-        wheel_rate = wheel_motor_rate + rate0
-        wheel_angle = m.wheel_angle + theta0
-        if self._demands_acceleration:
-            drive = self._wheel.demand(wheel_angle, wheel_rate, drive)
-        cog_target = self._set_cog_target(drive)
-        tau_int = self._link_state(theta0, rate0, angles, motor_rate)
+        k, B, ix, q, v = self._k, self._buffer, self._indices, self._q, self._v
+        motors, currents = m.motor_angles, m.arm_currents
+        if not (
+            type(motors) is np.ndarray
+            and type(currents) is np.ndarray
+            and motors.shape == currents.shape == (3,)
+            and motors.dtype == currents.dtype == np.float64
+        ):
+            motors, currents = _sensor_arrays(m)
+        dog = self.watchdog
+        code = k.front(
+            float(m.t), motors, float(m.wheel_angle), float(m.body_angle), float(m.body_rate), currents,
+            float(m.wheel_current), B, ix, q, v, dog.state, dog.limits,
+        )  # fmt: skip
+        if code:
+            _sensor_arrays(m)  # raises, naming the channel, for a non-finite value
+            raise dog.fault(code, m)
+        model = self._model
+        k.links(pin.nonLinearEffects(model, self._nle_data, q, v), B, ix, q)
+        if B[k.S_STARTED] == 0.0:
+            self._start(m)
+        data = self._jac_data
+        jac = pin.jacobianSubtreeCenterOfMass(model, data, q, self._body)
+        origin_jac = pin.getJointJacobian(model, data, self._body, pin.LOCAL_WORLD_ALIGNED)
+        drift = self._no_drift
+        if self.method == "nullspace":  # eq 28's J̇·v (the paper's eq 31 leaves it out)
+            self._config.update(q, v)
+            drift = np.ascontiguousarray(self._cog_task.drift_at(self._config))
+        outcome = k.back(self._com, self._origin, jac, origin_jac, drift, B, ix, q, v)
+        if outcome == k.FAST:
+            self._status = "solved"
+        else:
+            self._solve_with_stack()
+        self._ticks += 1
+        out = B[k.OUT : k.OUT + 4]
+        return Command(out[:3].copy(), float(out[3]))
+
+    def _solve_with_stack(self) -> None:
+        """Solve this tick's stack on the general path (damping or an active bound), then the wheel and currents."""
+        k, B = self._k, self._buffer
         self._config.update(self._q, self._v)
-        if not self._started:
-            self._start(m, tau_int)
-        tau_dis = self._arm_dob.update_floats(currents, motor_rate)
-        tau_reac = np.array(self._rtob.update_floats(currents, motor_rate, tau_int))
-        self._rrc_task.set_reaction_torque(tau_reac)
+        self._cog_task.set_target(B[k.block("COG_X_CMD")].copy(), B[k.block("COG_V_CMD")].copy())
+        self._rrc_task.set_reaction_torque(B[k.TAU_REAC : k.TAU_REAC + 3])
         if self._limits is not None:
-            self._set_current_bounds(tau_dis)
+            self._stack.set_acceleration_bounds(B[k.block("LO")], B[k.block("HI")])
         solution = self._stack.solve(self._config)
-        qdd = solution.qdd_joints
-        arm_acc = qdd.tolist()[1:]
-        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, arm_acc)
-        wheel_dis = self._wheel_dob.update_floats([m.wheel_current], [wheel_motor_rate])[0]
-        arm_current = [
-            min(max((inertia * acc + dis) / kt, -limit), limit)
-            for (inertia, kt, limit), acc, dis in zip(self._arm_floats, arm_acc, tau_dis, strict=True)
-        ]
-        wheel_current = (self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt
-        wheel_current = min(max(wheel_current, -self._wheel_limit), self._wheel_limit)
-        self.last = ControllerState(
-            cog_measured=self._cog_task.position,  # a new array every tick (as are the others): a snapshot
-            cog_command=cog_target,
-            tau_reac=tau_reac,
-            qdd_ref=qdd,
-            wheel_acc_ref=wheel_acc,
-            x_cmd=drive[0],
-            x_wheel=self._radius * wheel_angle,
-            stack_status=_STATUS_TEXT[solution.status],
-        )
-        return Command(np.array(arm_current), wheel_current)
+        B[k.block("QDD")] = solution.qdd_joints
+        B[k.block("COG_POS")] = self._cog_task.position
+        self._status = _STATUS_TEXT[solution.status]
+        k.tail(B)
 
-    def _estimate_body_angle(self, inclination: float, gyro_rate: float, acceleration: float) -> tuple[float, float]:
-        """(θ0, θ̇0) from :class:`~wbc_twmm.observers.BodyAngleEstimator`, started at the first tick at rest."""
-        if not self._started:
-            self._attitude.reset(inclination, gyro_rate)
-            return inclination, gyro_rate
-        felt = acceleration if self.gains.inclinometer_apparent_vertical else 0.0
-        return self._attitude.update(inclination, gyro_rate, felt)
+    @property
+    def last(self) -> ControllerState | None:
+        """What the last tick computed (``None`` before the first); built when read, a snapshot."""
+        tick, state = self._last
+        if tick != self._ticks:
+            k, B = self._k, self._buffer
+            state = ControllerState(
+                cog_measured=B[k.block("COG_POS")].copy(),
+                cog_command=B[k.block("COG_X_CMD")].copy(),
+                tau_reac=B[k.TAU_REAC : k.TAU_REAC + 3].copy(),
+                qdd_ref=B[k.block("QDD")].copy(),
+                wheel_acc_ref=float(B[k.WHEEL_ACC]),
+                x_cmd=float(B[k.X_CMD]),
+                x_wheel=float(B[k.X_WHEEL]),
+                stack_status=self._status,
+            )
+            self._last = (self._ticks, state)
+        return state
 
-    def _set_cog_target(self, drive: tuple[float, float, float, float]) -> np.ndarray:
-        """The COG command of this tick, led by the drive's acceleration (x_cmd, ẋ_cmd of eq 33) [m, m/s].
-
-        ``drive`` is the profile's command or, with ``Gains.kpa``/``kia``, its demand
-        (:meth:`~wbc_twmm.balance.WheelStabiliser.demand`). The task's target is replaced only when the
-        acceleration or jerk changed (standing or cruising without the demand's feedback).
-        The returned array is never modified afterwards (a snapshot for :class:`ControllerState`).
-        """
-        terms = (drive[2], drive[3])
-        if terms != self._cog_drive_terms:
-            lean = self._lean
-            self._cog_target = np.array((self._cog_x + lean * terms[0], self._cog_z))
-            self._cog_task.set_target(self._cog_target, np.array((lean * terms[1], 0.0)))
-            self._cog_drive_terms = terms
-        return self._cog_target
-
-    def _link_state(self, theta0: float, rate0: float, angles: list[float], motor_rate: list[float]) -> list[float]:
-        """Fill q, v of the stack's state from the sensors; returns τint [N·m] at the measured (motor) angles.
-
-        τint is the rigid nominal model's gravity + Coriolis/centrifugal torque (the RTOB's known torque, eq 24).
-        The links sag behind the motors by the spring's static load: their angles are estimated as θm − τint/K
-        with the nominal stiffness (the paper uses the motor angles as they are, which puts the COG off by ~1 mm).
-        """
-        q, v = self._q, self._v
-        q[self._q_cols] = (theta0, *angles)
-        v[self._v_cols] = (rate0, *motor_rate)
-        nle = pin.nonLinearEffects(self._model, self._nle_data, q, v)[self._v_arm].tolist()
-        tau_int = [t + c for t, c in zip(nle, self._tau_int_calibration, strict=True)]
-        q[self._q_arm] = [a - t / k for a, t, k in zip(angles, tau_int, self._stiffness_floats, strict=True)]
-        return tau_int
-
-    def _start(self, m: Measurement, tau_int: list[float]) -> None:
+    def _start(self, m: Measurement) -> None:
         """First tick: calibrate τint's static error and start the observers at rest with the measured currents.
 
         The robot is switched on at rest, so the motors' holding torques Ktn·I are the links' true static load
@@ -288,25 +359,20 @@ class WholeBodyController:
         mass or length error, or the deflection estimate's) is kept as a constant correction of τint from now on:
         the RTOB reads zero at rest, and the links' deflection estimate carries the true static load.
         """
-        held = self._arm_kt * m.arm_currents
-        self._tau_int_calibration = (held - tau_int).tolist()
+        k, B = self._k, self._buffer
+        held = self._arm_kt * np.asarray(m.arm_currents, dtype=float)
+        B[k.block("S_CALIBRATION")] = held - B[k.TAU_INT : k.TAU_INT + 3]
         self._arm_dob.reset(0.0, held)
         self._rtob.reset(0.0, 0.0)
-        self._wheel_dob.reset(0.0, self._wheel_kt * m.wheel_current)
+        B[k.S_RTOB_PRIMED] = 0.0
+        self._wheel_dob.reset(0.0, self._wheel_kt * float(m.wheel_current))
+        self._arm_rate._primed = self._wheel_rate._primed = True  # the first tick primed them
         self.reset_wheel_command(m)
 
     def reset_wheel_command(self, m: Measurement) -> None:
         """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest."""
         self._wheel.reset(m.wheel_angle + m.body_angle, 0.0)
-        self._started = True
-
-    def _set_current_bounds(self, tau_dis: list[float]) -> None:
-        """Acceleration bounds that keep the arm currents within their limits: |Mn·q̈ + τ̂dis| ≤ Ktn·I_max."""
-        lo, hi = self._bounds
-        shift = tau_dis / self._arm_inertia
-        np.subtract(-self._reach, shift, out=lo[1:])
-        np.subtract(self._reach, shift, out=hi[1:])
-        self._stack.set_acceleration_bounds(lo, hi)
+        self._buffer[self._k.S_STARTED] = 1.0
 
     # -- state, for the closed-loop certificate ----------------------------------------------------------------
     def state_vector(self) -> np.ndarray:
@@ -314,36 +380,47 @@ class WholeBodyController:
         return np.concatenate([*(o.state_vector() for o in self._observers()), self._wheel.state_vector()])
 
     def load_state_vector(self, state: np.ndarray) -> None:
-        """Restore a :meth:`state_vector`."""
+        """Restore a :meth:`state_vector`; the watchdog forgets its history (a reload is no sensor's fault)."""
         start = 0
         for observer in self._observers():
             size = observer.state_vector().size
             observer.load_state_vector(state[start : start + size])
             start += size
         self._wheel.load_state_vector(state[start:])
+        self.watchdog.disarm()
 
     def _observers(self) -> tuple:
         observers = (self._arm_rate, self._wheel_rate, self._arm_dob, self._rtob, self._wheel_dob)
         return observers if self._attitude is None else (*observers, self._attitude)
 
 
-def _sensor_floats(m: Measurement) -> tuple[list[float], list[float]]:
-    """(motor angles [rad], arm currents [A]) as Python floats, after checking that every sensor value is finite.
+def _sensor_arrays(m: Measurement) -> tuple[np.ndarray, np.ndarray]:
+    """(motor angles [rad], arm currents [A]) as float arrays, after checking that every sensor value is finite.
 
     Raises:
         SensorFault: naming the first channel that is not finite (or not 3 numbers).
     """
-    motors, currents = m.motor_angles, m.arm_currents
-    if type(motors) is np.ndarray and type(currents) is np.ndarray and motors.shape == currents.shape == (3,):
-        angles, amps = motors.tolist(), currents.tolist()
-        # One test for the common case (inf − inf and NaN give NaN); the loops below name the faulty channel.
-        if math.isfinite(m.t + m.wheel_angle + m.body_angle + m.body_rate + m.wheel_current + sum(angles) + sum(amps)):
-            return angles, amps
     for name in ("t", "wheel_angle", "body_angle", "body_rate", "wheel_current"):
-        if not math.isfinite(getattr(m, name)):
-            raise SensorFault(f"sensor value {name} is not finite: {getattr(m, name)!r}")
+        value = getattr(m, name)
+        try:
+            finite = math.isfinite(value)
+        except TypeError:
+            finite = False
+        if not finite:
+            raise SensorFault(f"sensor value {name} is not finite: {value!r}")
+    arrays = []
     for name in ("motor_angles", "arm_currents"):
-        values = np.asarray(getattr(m, name), dtype=float)
+        try:
+            values = np.asarray(getattr(m, name), dtype=float)
+        except (TypeError, ValueError):
+            values = np.full(1, np.nan)
         if values.shape != (3,) or not np.all(np.isfinite(values)):
             raise SensorFault(f"sensor values {name} must be 3 finite numbers, got {values!r}")
-    return np.asarray(motors, dtype=float).tolist(), np.asarray(currents, dtype=float).tolist()
+        arrays.append(np.ascontiguousarray(values))
+    return arrays[0], arrays[1]
+
+
+def _sensor_floats(m: Measurement) -> tuple[list[float], list[float]]:
+    """:func:`_sensor_arrays` as lists of Python floats (for controllers that tick on floats)."""
+    motors, currents = _sensor_arrays(m)
+    return motors.tolist(), currents.tolist()

@@ -1,9 +1,11 @@
 """Discrete-time observers for acceleration control (paper Section IV, eq 21-25), and a body-angle estimator.
 
 Three observers, each vectorised over joints (the arm: 3; the wheel motor: 1), run once per control period Ts
-with an ``update(...)`` method returning an array and an explicit ``reset(...)``. Their state is kept as Python
-floats: for a few joints that is several times faster than numpy's per-call overhead, with the same rounding.
-``update_floats(...)`` is the same tick on lists of Python floats, without conversions (the controller's hot path).
+with an ``update(...)`` method returning an array and an explicit ``reset(...)``. Each keeps its state in one float
+array and steps it with a compiled kernel of :mod:`wbc_twmm._observer_kernels` (numba, imported at the first
+construction), the only implementation of its formula: the controller's fused tick calls the same kernels on the
+same state arrays (it lends each observer a view of its own buffer). ``update_floats(...)`` is the same tick on
+lists of Python floats.
 
 - :class:`PseudoDifferentiator`: velocity from sampled angles, g·s/(s+g), discretised with Tustin's rule
   (bilinear, no pre-warping): v[k] = α·v[k−1] + β·(θ[k] − θ[k−1]), α = (2 − gTs)/(2 + gTs), β = 2g/(2 + gTs).
@@ -101,25 +103,45 @@ def _floats(value: float | np.ndarray, size: int) -> list[float]:
     return np.broadcast_to(np.asarray(value, dtype=float), (size,)).tolist()
 
 
+def _kernels():
+    """The observers' compiled kernels (imports numba on first use)."""
+    from . import _observer_kernels
+
+    return _observer_kernels
+
+
+def _array(value: float | np.ndarray, size: int) -> np.ndarray:
+    """``value`` (a scalar or an array of ``size``) as a float array of shape (size,)."""
+    return np.array(_floats(value, size))
+
+
 class _Stateful:
-    """Exposes the dynamic state (the float lists named in ``_state_fields``) as one flat vector.
+    """Keeps the dynamic state in one float array, ``_state``, and exposes it as a flat vector.
 
     Used to linearise a closed loop numerically (:mod:`wbc_twmm.certificate`); not needed to run the observers.
     """
 
-    _state_fields: tuple[str, ...] = ()
+    _state: np.ndarray
 
     def state_vector(self) -> np.ndarray:
         """The observer's internal state, concatenated (a copy)."""
-        return np.array([x for name in self._state_fields for x in getattr(self, name)])
+        return self._state.copy()
 
     def load_state_vector(self, state: np.ndarray) -> None:
-        """Overwrite the internal state with a vector of :meth:`state_vector`'s layout."""
-        start = 0
-        for name in self._state_fields:
-            size = len(getattr(self, name))
-            setattr(self, name, np.asarray(state[start : start + size], dtype=float).tolist())
-            start += size
+        """Overwrite the internal state with a vector of :meth:`state_vector`'s layout.
+
+        Raises:
+            ValueError: a vector of another length.
+        """
+        state = np.asarray(state, dtype=float)
+        if state.shape != self._state.shape:
+            raise ValueError(f"state must have shape {self._state.shape}, got {state.shape}")
+        self._state[:] = state
+
+    def _adopt(self, buffer: np.ndarray) -> None:
+        """Keep the state in ``buffer`` (a view of the caller's array, e.g. the controller's), starting from now."""
+        buffer[:] = self._state
+        self._state = buffer
 
 
 class PseudoDifferentiator(_Stateful):
@@ -134,8 +156,6 @@ class PseudoDifferentiator(_Stateful):
         ValueError: non-positive period or cutoff, or a cutoff at or above the Nyquist frequency.
     """
 
-    _state_fields = ("_previous", "_velocity")
-
     def __init__(
         self, cutoff: float | np.ndarray = DEFAULT_DIFFERENTIATOR_CUTOFF, period: float = DEFAULT_PERIOD, size: int = 1
     ) -> None:
@@ -145,16 +165,16 @@ class PseudoDifferentiator(_Stateful):
             raise ValueError(f"size must be at least 1, got {size!r}")
         self.cutoff = _cutoff(cutoff, n, self.period)
         gt = self.cutoff * self.period
-        self._alpha = ((2.0 - gt) / (2.0 + gt)).tolist()
-        self._beta = (2.0 * self.cutoff / (2.0 + gt)).tolist()
-        self._previous = [0.0] * n
-        self._velocity = [0.0] * n
+        self._alpha = (2.0 - gt) / (2.0 + gt)
+        self._beta = 2.0 * self.cutoff / (2.0 + gt)
+        self._state = np.zeros(2 * n)  # θ[k−1] [rad], v[k−1] [rad/s]
         self._primed = False
+        self._kernel = _kernels().differentiate
 
     @property
     def size(self) -> int:
         """Number of joints."""
-        return len(self._velocity)
+        return self._alpha.shape[0]
 
     def reset(self, position: float | np.ndarray | None = None, velocity: float | np.ndarray = 0.0) -> None:
         """Restart the filter.
@@ -164,31 +184,27 @@ class PseudoDifferentiator(_Stateful):
                 previous sample (no spurious step).
             velocity: the velocity estimate to start from [rad/s].
         """
-        self._velocity = _floats(velocity, self.size)
+        n = self.size
+        self._state[n:] = _floats(velocity, n)
         if position is None:
             self._primed = False
         else:
-            self._previous = _floats(position, self.size)
+            self._state[:n] = _floats(position, n)
             self._primed = True
 
     def update(self, position: float | np.ndarray) -> np.ndarray:
         """Take the angle sample θ[k] [rad] and return the velocity estimate v[k] [rad/s] (a copy)."""
-        return np.array(self.update_floats(_floats(position, len(self._velocity))))
+        position = np.array(_floats(position, self.size))
+        if not self._primed:
+            self._state[: self.size] = position
+            self._primed = True
+        out = np.empty(self.size)
+        self._kernel(self._alpha, self._beta, self._state, position, out)
+        return out
 
     def update_floats(self, position: list[float]) -> list[float]:
-        """:meth:`update` on a list of :attr:`size` Python floats [rad], returning floats [rad/s].
-
-        The list is kept as the previous sample: do not modify it afterwards.
-        """
-        if not self._primed:
-            self._previous = position
-            self._primed = True
-        self._velocity = velocity = [
-            a * v + b * (x - p)
-            for a, b, v, x, p in zip(self._alpha, self._beta, self._velocity, position, self._previous, strict=True)
-        ]
-        self._previous = position
-        return velocity
+        """:meth:`update` on a list of :attr:`size` Python floats [rad], returning floats [rad/s]."""
+        return self.update(np.array(position, dtype=float)).tolist()
 
 
 class DisturbanceObserver(_Stateful):
@@ -206,8 +222,6 @@ class DisturbanceObserver(_Stateful):
         ValueError: a non-positive inertia, torque constant, cutoff or period, or a cutoff above Nyquist.
     """
 
-    _state_fields = ("_estimate", "_velocity")
-
     def __init__(
         self,
         inertia: float | np.ndarray,
@@ -221,52 +235,33 @@ class DisturbanceObserver(_Stateful):
         self.torque_constant = _per_joint("torque_constant", torque_constant, n)
         self.cutoff = _cutoff(cutoff, n, self.period)
         decay = np.exp(-self.cutoff * self.period)
-        self._decay = decay.tolist()
-        self._gain = (1.0 - decay).tolist()
-        self._kt = self.torque_constant.tolist()
-        self._inertia_rate = (self.inertia / self.period).tolist()
-        # Per joint (e^(−g·Ts), 1 − e^(−g·Ts), Ktn, Mn/Ts): the constants of one tick, zipped once.
-        self._constants = tuple(zip(self._decay, self._gain, self._kt, self._inertia_rate, strict=True))
-        self._estimate = [0.0] * n
-        self._velocity = [0.0] * n
+        # Per joint (e^(−g·Ts), 1 − e^(−g·Ts), Ktn, Mn/Ts): the constants of one tick.
+        self._constants = (decay, 1.0 - decay, self.torque_constant.copy(), self.inertia / self.period)
+        self._state = np.zeros(2 * n)  # τ̂ [N·m], θ̇[k−1] [rad/s]
+        self._no_torque = np.zeros(n)
+        self._observe = _kernels().observe
 
     @property
     def size(self) -> int:
         """Number of joints."""
-        return len(self._estimate)
+        return self._no_torque.shape[0]
 
     def reset(self, velocity: float | np.ndarray = 0.0, estimate: float | np.ndarray = 0.0) -> None:
         """Restart at a known velocity [rad/s] with a given estimate [N·m] (both default to 0)."""
-        self._velocity = _floats(velocity, self.size)
-        self._estimate = _floats(estimate, self.size)
-
-    def _step(self, current: list[float], velocity: list[float], known: list[float] | None) -> list[float]:
-        """Advance the filter by one tick; ``known``: torques to remove, as interval means (``None``: none).
-
-        d = Ktn·I − Mn·Δθ̇/Ts − known, τ̂ ← e^(−g·Ts)·τ̂ + (1 − e^(−g·Ts))·d; self._velocity moves to θ̇[k].
-        """
-        constants, previous = self._constants, self._velocity
-        if known is None:
-            rows = zip(constants, self._estimate, current, velocity, previous, strict=True)
-            estimate = [a * e + g * (kt * i - mr * (v - vp)) for (a, g, kt, mr), e, i, v, vp in rows]
-        else:
-            rows = zip(constants, self._estimate, current, velocity, previous, known, strict=True)
-            estimate = [a * e + g * ((kt * i - mr * (v - vp)) - k) for (a, g, kt, mr), e, i, v, vp, k in rows]
-        self._velocity = velocity
-        self._estimate = estimate
-        return estimate
+        n = self.size
+        self._state[n : 2 * n] = _floats(velocity, n)
+        self._state[:n] = _floats(estimate, n)
 
     def update(self, current: float | np.ndarray, velocity: float | np.ndarray) -> np.ndarray:
         """One control tick: τ̂dis[k] [N·m] from I[k] [A] (acting over the last interval) and θ̇[k] [rad/s]."""
-        n = len(self._estimate)
-        return np.array(self.update_floats(_floats(current, n), _floats(velocity, n)))
+        n = self.size
+        out = np.empty(n)
+        self._observe(*self._constants, self._state, _array(current, n), _array(velocity, n), self._no_torque, out)
+        return out
 
     def update_floats(self, current: list[float], velocity: list[float]) -> list[float]:
-        """:meth:`update` on lists of :attr:`size` Python floats, returning floats.
-
-        The lists are kept as the observer's state: do not modify them afterwards.
-        """
-        return self._step(current, velocity, None)
+        """:meth:`update` on lists of :attr:`size` Python floats, returning floats."""
+        return self.update(np.array(current, dtype=float), np.array(velocity, dtype=float)).tolist()
 
     @classmethod
     def for_arm(
@@ -291,8 +286,6 @@ class ReactionTorqueObserver(DisturbanceObserver):
         period: sampling period Ts [s].
     """
 
-    _state_fields = ("_estimate", "_velocity", "_known_previous")
-
     def __init__(
         self,
         inertia: float | np.ndarray,
@@ -303,9 +296,9 @@ class ReactionTorqueObserver(DisturbanceObserver):
     ) -> None:
         super().__init__(inertia, torque_constant, cutoff, period)
         self.viscous_friction = _per_joint("viscous_friction", viscous_friction, self.size, allow_zero=True)
-        self._viscous = self.viscous_friction.tolist()
-        self._known_previous = [0.0] * self.size
+        self._state = np.zeros(3 * self.size)  # τ̂ [N·m], θ̇[k−1] [rad/s], known torque at k−1 [N·m]
         self._known_primed = False
+        self._react = _kernels().reaction_torque
 
     def reset(self, velocity: float | np.ndarray = 0.0, estimate: float | np.ndarray = 0.0) -> None:
         """Restart at a known velocity [rad/s] with a given estimate [N·m] (both default to 0)."""
@@ -327,15 +320,17 @@ class ReactionTorqueObserver(DisturbanceObserver):
             interactive_torque: τint[k] [N·m] (e.g. :func:`interactive_torque`); ``None`` means 0.
             friction: other known friction F[k] (e.g. Coulomb) [N·m]; ``None`` means 0.
         """
-        n = len(self._estimate)
-        return np.array(
-            self.update_floats(
-                _floats(current, n),
-                _floats(velocity, n),
-                None if interactive_torque is None else _floats(interactive_torque, n),
-                None if friction is None else _floats(friction, n),
-            )
-        )
+        n = self.size
+        zero = self._no_torque
+        tau_int = zero if interactive_torque is None else _array(interactive_torque, n)
+        known = zero if friction is None else _array(friction, n)
+        out = np.empty(n)
+        self._react(
+            *self._constants, self.viscous_friction, self._state, self._known_primed, _array(current, n),
+            _array(velocity, n), tau_int, known, out,
+        )  # fmt: skip
+        self._known_primed = True
+        return out
 
     def update_floats(  # type: ignore[override]
         self,
@@ -344,20 +339,8 @@ class ReactionTorqueObserver(DisturbanceObserver):
         interactive_torque: list[float] | None = None,
         friction: list[float] | None = None,
     ) -> list[float]:
-        """:meth:`update` on lists of :attr:`size` Python floats, returning floats.
-
-        The lists are kept as the observer's state: do not modify them afterwards.
-        """
-        if interactive_torque is None:
-            known = [d * v for d, v in zip(self._viscous, velocity, strict=True)]
-        else:
-            known = [d * v + t for d, v, t in zip(self._viscous, velocity, interactive_torque, strict=True)]
-        if friction is not None:
-            known = [k + f for k, f in zip(known, friction, strict=True)]
-        previous = known if not self._known_primed else self._known_previous
-        self._known_previous = known
-        self._known_primed = True
-        return self._step(current, velocity, [0.5 * (k + kp) for k, kp in zip(known, previous, strict=True)])
+        """:meth:`update` on lists of :attr:`size` Python floats, returning floats."""
+        return self.update(current, velocity, interactive_torque, friction).tolist()
 
     @classmethod
     def for_arm(
@@ -400,8 +383,6 @@ class BodyAngleEstimator(_Stateful):
         ValueError: a non-positive crossover, period, damping or gravity, or a crossover above Nyquist.
     """
 
-    _state_fields = ("_state",)
-
     def __init__(
         self, crossover: float, period: float = DEFAULT_PERIOD, damping: float = 1.0, gravity: float = 9.81
     ) -> None:
@@ -411,19 +392,20 @@ class BodyAngleEstimator(_Stateful):
             raise ValueError(f"damping and gravity must be positive, got {damping!r} and {gravity!r}")
         self.damping, self.gravity = float(damping), float(gravity)
         self._gains = (2.0 * damping * self.crossover, self.crossover**2)
-        self._state = [0.0, 0.0, 0.0]  # θ̂ [rad], gyro bias b [rad/s], last corrected rate [rad/s]
+        self._state = np.zeros(3)  # θ̂ [rad], gyro bias b [rad/s], last corrected rate [rad/s]
+        self._step = _kernels().body_angle
 
     @property
     def gyro_bias(self) -> float:
         """The gyro bias learnt so far [rad/s]."""
-        return self._state[1]
+        return float(self._state[1])
 
     def reset(self, angle: float, rate: float = 0.0, gyro_bias: float = 0.0) -> None:
         """Start at an angle [rad] and corrected rate [rad/s] with a known gyro bias [rad/s].
 
         The next :meth:`update` is the sample one period later.
         """
-        self._state = [float(angle), float(gyro_bias), float(rate)]
+        self._state[:] = (angle, gyro_bias, rate)
 
     def update(self, inclination: float, gyro_rate: float, acceleration: float = 0.0) -> tuple[float, float]:
         """One tick, one period after the last: (θ̂ [rad], θ̇ [rad/s]).
@@ -433,16 +415,8 @@ class BodyAngleEstimator(_Stateful):
             gyro_rate: the gyro's reading [rad/s].
             acceleration: the horizontal acceleration the inclinometer feels [m/s²] (0 for an angle sensor).
         """
-        angle, bias, previous_rate = self._state
         k_angle, k_bias = self._gains
-        ts = self.period
-        predicted = angle + 0.5 * ts * (previous_rate + gyro_rate - bias)
-        error = inclination + math.atan2(acceleration, self.gravity) - predicted
-        bias -= ts * k_bias * error
-        angle = predicted + ts * k_angle * error
-        rate = gyro_rate - bias
-        self._state = [angle, bias, rate]
-        return angle, rate
+        return self._step(self.period, k_angle, k_bias, self.gravity, self._state, inclination, gyro_rate, acceleration)
 
 
 def interactive_torque(robot: TwmmRobot, q_body_arm: np.ndarray, v_body_arm: np.ndarray) -> np.ndarray:

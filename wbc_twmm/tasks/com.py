@@ -154,8 +154,12 @@ class CoMTask(Task):
                 return np.zeros(self.dim)
             if configuration.generation != self._generation:
                 raise StaleStateError(f"{self.name}.drift: the configuration changed since the task's update")
-            acc = configuration.com_drift(self.root_id)
-            if self.origin_id is not None:
-                acc -= configuration.joint_drift(self.origin_id)
-            self._drift = acc[self._rows]
+            self._drift = self.drift_at(configuration)
         return self._drift
+
+    def drift_at(self, configuration: Configuration) -> np.ndarray:
+        """J̇·v [m/s²] on the task's axes at ``configuration``'s present state (what :attr:`drift` reads)."""
+        acc = configuration.com_drift(self.root_id)
+        if self.origin_id is not None:
+            acc -= configuration.joint_drift(self.origin_id)
+        return acc[self._rows]
