@@ -607,6 +607,15 @@ def _open_viewer(terrain: Any) -> Any:
     return viewer
 
 
+def _wait_for_enter(prompt: str) -> None:
+    """Wait for Enter; Ctrl-C, SIGTERM or the end of input end the wait too (the results are written by then)."""
+    try:
+        input(prompt)
+    except (Interrupted, EOFError):
+        _RECEIVED.clear()
+        print()
+
+
 def run_rough_floor(args: argparse.Namespace) -> int:
     """The rough-floor study (``run rough-floor`` and ``examples/rough_floor.py``); see the module docstring."""
     from dataclasses import asdict
@@ -645,36 +654,36 @@ def run_rough_floor(args: argparse.Namespace) -> int:
                 log.metadata.update({"label": label, "sensors": asdict(sensors), "noise": args.noise})
                 log.save(folder / stem)
                 logs[label] = log
+            results = {label: run_metrics(log) for label, log in logs.items()}
+            print(format_table(results))
+            summary = {
+                "scenario": "rough_floor",
+                "duration": args.duration,
+                "method": args.method,
+                "terrain": terrain.as_list(),
+                "sensors": asdict(sensors),
+                "runs": {stem: results[label] for stem, label, _ in runs},
+            }
+            if len(results) == 2:
+                comparison = compare_rrc(results["with RRC"], results["without RRC"])
+                summary.update(comparison)
+                reduction = comparison["vibration_reduction_percent"]
+                print(
+                    f"vibration reduction by RRC: x {reduction['x']:.1f} %, z {reduction['z']:.1f} %; "
+                    f"arrival with RRC not slower: {comparison['arrival_not_slower']}"
+                )
+            _write_summary(folder, summary)
+            rough_floor_figures(logs, folder)
+            replayed = logs.get("with RRC") or next(iter(logs.values()))
+            save_log_replay(replayed, folder / "replay.html", terrain)
+            _check_interrupted()
+            written = outputs.commit()
+            print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written), flush=True)
             if viewer is not None and viewer.is_open and sys.stdin.isatty():
-                input(f"runs done; the live viewer stays at {viewer.url} until you press Enter ")
+                _wait_for_enter(f"runs done; the live viewer stays at {viewer.url} until you press Enter ")
         finally:
             if viewer is not None:
                 viewer.close()
-        results = {label: run_metrics(log) for label, log in logs.items()}
-        print(format_table(results))
-        summary = {
-            "scenario": "rough_floor",
-            "duration": args.duration,
-            "method": args.method,
-            "terrain": terrain.as_list(),
-            "sensors": asdict(sensors),
-            "runs": {stem: results[label] for stem, label, _ in runs},
-        }
-        if len(results) == 2:
-            comparison = compare_rrc(results["with RRC"], results["without RRC"])
-            summary.update(comparison)
-            reduction = comparison["vibration_reduction_percent"]
-            print(
-                f"vibration reduction by RRC: x {reduction['x']:.1f} %, z {reduction['z']:.1f} %; "
-                f"arrival with RRC not slower: {comparison['arrival_not_slower']}"
-            )
-        _write_summary(folder, summary)
-        rough_floor_figures(logs, folder)
-        replayed = logs.get("with RRC") or next(iter(logs.values()))
-        save_log_replay(replayed, folder / "replay.html", terrain)
-        _check_interrupted()
-        written = outputs.commit()
-    print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written))
     return 0
 
 
