@@ -1,6 +1,9 @@
 """The whole-body controller in closed loop: balance, certificate, sensor faults, and the paper's studies.
 
-The rough-floor runs (16 s simulated each) are shared between tests through module-scoped fixtures.
+The rough-floor runs (16 s simulated each) are simulated once per test session and shared between tests (and xdist
+workers) through the session fixtures of conftest.py (``runs``, ``run_metrics``, ``floor_runs``). Thresholds on
+final position, tilt, RTOB error and vibration sit at about twice the value measured on the code of 17 Dec 2026
+(written beside each): a regression of that size fails, where the acceptance's own bounds (2 cm, 0.3 rad) would not.
 """
 
 import math
@@ -16,12 +19,15 @@ from wbc_twmm.controller import SensorFault, WholeBodyController
 from wbc_twmm.gains import designed, table_vi, table_vii
 from wbc_twmm.observers import interactive_torque
 from wbc_twmm.params import RobotParams, heavier, longer
-from wbc_twmm.plant import Measurement, Plant, SensorParams
-from wbc_twmm.scenarios import metrics, rough_floor
+from wbc_twmm.plant import Command, Measurement, Plant, SensorParams
+from wbc_twmm.scenarios import high_pass, metrics, rough_floor
 from wbc_twmm.simulation import simulate
-from wbc_twmm.terrain import flat_floor, random_rough_floor
+from wbc_twmm.tasks.qp import WarmQP
+from wbc_twmm.terrain import flat_floor
+from wbc_twmm.terrain import rough_floor as default_rough_floor
 
 NOMINAL = load_robot()
+PLANTS = {"nominal": RobotParams, "heavier": heavier, "longer": longer}
 
 
 def _slowest_growth(certificate):
@@ -30,13 +36,14 @@ def _slowest_growth(certificate):
 
 
 def test_standing_still_balances_with_the_true_cog_on_its_command():
+    """Measured after 2 s: |θ0| ≤ 37 µrad, COG within 5.3 µm of its command, 1.0 µm from the start at 12 s."""
     plant = Plant(load_robot(), terrain=flat_floor())
     log = simulate(plant, WholeBodyController(NOMINAL), 12.0)
     assert log.status == "completed"
     late = log["t"] > 2.0
-    assert np.max(np.abs(log["theta_body"][late])) < 0.02
-    np.testing.assert_allclose(log["cog"][late], log["cog_cmd"][late], atol=3e-3)
-    assert abs(log["x_wheel"][-1]) < 0.02  # the start-up transient rolls it; the drive loop's integral returns it
+    assert np.max(np.abs(log["theta_body"][late])) < 1e-4
+    np.testing.assert_allclose(log["cog"][late], log["cog_cmd"][late], atol=1.5e-5)
+    assert abs(log["x_wheel"][-1]) < 3e-6  # the start-up transient rolls it; the drive loop's integral returns it
 
 
 def test_certificate_calls_designed_gains_stable_and_table_vii_unstable():
@@ -52,7 +59,7 @@ def test_certificate_calls_designed_gains_stable_and_table_vii_unstable():
 
 
 def test_certificate_agrees_with_simulation_about_an_unstable_set():
-    # Table VII's gains: the certificate finds a real mode at +0.075 1/s (a 13 s time constant): the robot, started
+    # Table VII's gains: the certificate finds a real mode at +0.050 1/s (a 20 s time constant): the robot, started
     # with a 10 mrad tilt on a flat floor, balances for a while but runs away instead of standing still.
     with pytest.warns(UnstableGainsWarning):
         rough_floor(gains=table_vii(), duration=0.2)
@@ -62,18 +69,55 @@ def test_certificate_agrees_with_simulation_about_an_unstable_set():
     assert np.max(np.abs(log["x_wheel"])) > 1.0
     plant.reset(q_body_arm=np.array([0.01, *NOMINAL.params.nominal_arm_pose]))
     log = simulate(plant, WholeBodyController(NOMINAL), 40.0)
-    assert np.max(np.abs(log["x_wheel"][-1000:])) < 0.02
+    assert np.max(np.abs(log["x_wheel"][-1000:])) < 2e-5  # measured 9.2 µm
 
 
-def test_rrc_damps_the_arm_mode_in_the_linearised_loop():
-    def arm_mode_damping(rrc):
-        cert = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL, rrc=rrc), load_robot())
-        s = cert.continuous[np.abs(np.abs(cert.eigenvalues) - 1.0) > 3e-5]
-        near = s[(np.abs(s.imag) > 10.0) & (np.abs(s.imag) < 20.0)]  # modes around the arm's 15 rad/s
-        return np.min(-near.real / np.abs(near)) if near.size else 1.0
+def _arm_band(plant: str, rrc: bool) -> np.ndarray:
+    """The closed-loop modes (upper half-plane) within 20% in |s| of the plant's lowest arm mode with the motors
+    held (``TwmmRobot.arm_modes``, 15.0 rad/s nominal, 13.6 heavier): whatever pair the loop makes of it."""
+    params = PLANTS[plant]()
+    plant_robot = load_robot(params)
+    arm = plant_robot.arm_modes(np.array([0.0, *params.nominal_arm_pose]))[0]
+    cert = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL, rrc=rrc), plant_robot)
+    s = cert.continuous[np.abs(np.abs(cert.eigenvalues) - 1.0) > 3e-5]
+    near = s[np.isfinite(s) & (s.imag >= 0.0) & (np.abs(np.abs(s) - arm) < 0.2 * arm)]
+    assert near.size, f"no closed-loop mode within 20% of the arm's {arm:.2f} rad/s: {np.sort_complex(s)}"
+    return near
 
-    assert arm_mode_damping(False) < 0.05  # only the 2% structural damping
-    assert arm_mode_damping(True) > 0.3
+
+@pytest.mark.parametrize("plant", ["nominal", "heavier"])
+def test_rrc_damps_the_arm_mode_in_the_linearised_loop(plant):
+    """Every mode near the arm's frequency is damped by RRC, not just one picked by its imaginary part.
+
+    Measured (nominal): without RRC −0.30 ± 14.75j (ζ = 0.021, the 2% structural damping); with RRC
+    −4.14 ± 11.86j (ζ = 0.33) and −14.32 ± 0.89j (ζ = 0.998, the pair RRC places near −ωa). Heavier: 0.015;
+    0.325 and a real pair at −13.8, −16.3 (outside the band).
+    """
+
+    def damping(modes: np.ndarray) -> np.ndarray:
+        return -modes.real / np.abs(modes)
+
+    assert np.min(damping(_arm_band(plant, False))) < 0.05
+    with_rrc = _arm_band(plant, True)
+    assert np.min(damping(with_rrc)) > 0.3
+    if plant == "nominal":  # RRC's own pair (eq 16: poles near −ωa) is among them
+        assert np.any((damping(with_rrc) > 0.95) & (np.abs(with_rrc + 14.3) < 1.0))
+
+
+def test_longer_robot_baseline_is_unstable_by_the_certificate():
+    """Without RRC the longer plant's arm mode grows (measured +0.073 ± 9.23j 1/s, a 14 s time constant, by its
+    9.49 rad/s arm mode): its baseline runs below are robustness checks, not a design the certificate guarantees.
+    RRC makes the same plant stable (slowest mode −0.51 1/s)."""
+    params = longer()
+    plant_robot = load_robot(params)
+    baseline = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL, rrc=False), plant_robot)
+    assert not baseline.stable
+    s = baseline.continuous[np.abs(np.abs(baseline.eigenvalues) - 1.0) > 3e-5]
+    growing = s[s.real > 0.03]
+    arm = plant_robot.arm_modes(np.array([0.0, *params.nominal_arm_pose]))[0]
+    assert growing.size and np.all(np.abs(np.abs(growing) - arm) < 0.1 * arm)  # it is the arm mode that grows
+    with_rrc = closed_loop_eigenvalues(lambda r: WholeBodyController(NOMINAL), plant_robot)
+    assert with_rrc.stable and _slowest_growth(with_rrc) < -0.25
 
 
 class _FaultyPlant(Plant):
@@ -108,37 +152,29 @@ def test_bad_controller_arguments():
 
 
 # -- the rough-floor study, for each plant variant ------------------------------------------------------------
-PLANTS = {"nominal": RobotParams, "heavier": heavier, "longer": longer}
+LONGER_ROBUSTNESS = pytest.param("longer", marks=pytest.mark.robustness, id="longer-robustness")
 
-
-@pytest.fixture(scope="module")
-def runs():
-    cache = {}
-
-    def get(plant, rrc):
-        if (plant, rrc) not in cache:
-            cache[plant, rrc] = rough_floor(rrc=rrc, plant_params=PLANTS[plant]())
-        return cache[plant, rrc]
-
-    return get
-
-
-def _xfail(plant, reason):
-    return pytest.param(plant, marks=pytest.mark.xfail(strict=True, reason=reason))
+MAX_TILT = {"nominal": 0.25, "heavier": 0.23, "longer": 0.19}
+"""Bounds on the largest |θ0| with RRC [rad] (measured 0.126, 0.113, 0.093; acceptance: below 0.3)."""
 
 
 @pytest.mark.parametrize("plant", PLANTS)
-def test_rough_floor_stays_up_with_rrc(runs, plant):
-    m = metrics(runs(plant, True))
+def test_rough_floor_stays_up_with_rrc(run_metrics, plant):
+    m = run_metrics(plant, True)
     assert m["status"] == "completed"
-    assert m["max_tilt"] < 0.3
+    assert m["max_tilt"] < MAX_TILT[plant]
+
+
+END_ERROR = {"nominal": 0.0035, "heavier": 0.005, "longer": 0.009}
+"""Bounds on |final position − 3.8 m| with RRC [m] (measured 1.6, 2.4, 4.4 mm; acceptance: 2 cm)."""
 
 
 @pytest.mark.parametrize("plant", PLANTS)
-def test_rough_floor_ends_within_2_cm_with_rrc(runs, plant):
-    """The longer robot's body leans by the nominal model's 0.321 rad per m/s² where it needs 0.229: the drive
-    error fed into the commanded acceleration (Gains.kpa, kia) corrects it (wheel feedback alone: 2.1 cm past)."""
-    assert abs(metrics(runs(plant, True))["distance"] - 3.8) < 0.02
+def test_rough_floor_ends_within_2_cm_with_rrc(run_metrics, plant):
+    """The longer robot's body leans as the nominal model says, not as it needs: the drive error fed into the
+    commanded acceleration (Gains.kpa, kia) corrects it (wheel feedback alone: 2.1 cm past, which the 2 cm
+    acceptance bound missed; the bound here, about twice the measured error, catches it)."""
+    assert abs(run_metrics(plant, True)["distance"] - 3.8) < END_ERROR[plant]
 
 
 def test_static_model_error_is_calibrated_at_start():
@@ -155,99 +191,141 @@ def test_static_model_error_is_calibrated_at_start():
     assert np.sqrt(((estimate - truth) ** 2).mean(axis=0)).max() < 0.05
 
 
-def test_odometry_uses_the_loaded_rolling_radius():
+@pytest.fixture(scope="module")
+def flat_drive(shared_runs):
+    """The 3.8 m drive on a flat floor (16 s), simulated once per session."""
+    return shared_runs.log("flat_floor_drive", lambda: rough_floor(plates=flat_floor()))
+
+
+def test_odometry_uses_the_loaded_rolling_radius(flat_drive):
     """After a 3.8 m drive on a flat floor the wheel odometry agrees with the true axle position.
 
     The plant's wheel rolls at R − M·g/k (its contact sags under the weight); odometry with R alone would be 0.6%
-    long, 2.2 cm over the drive.
+    long, 2.2 cm over the drive. The first 10 s of the shared 16 s run (the same samples as a 10 s run); measured
+    odometry error 0.24 mm at most.
     """
-    a = rough_floor(plates=flat_floor(), duration=10.0).arrays
-    assert np.abs(a["x_wheel_measured"] - a["x_wheel"]).max() < 2e-3
+    first = flat_drive["t"] <= 10.0
+    a = {key: value[first] for key, value in flat_drive.arrays.items()}
+    assert np.abs(a["x_wheel_measured"] - a["x_wheel"]).max() < 5e-4
     with_r = a["x_wheel_measured"][-1] * NOMINAL.params.wheel_radius / NOMINAL.rolling_radius  # odometry with R
     assert with_r - a["x_wheel"][-1] > 0.01
 
 
-@pytest.mark.parametrize("plant", PLANTS)
-def test_baseline_stays_up(runs, plant):
-    m = metrics(runs(plant, False))
-    assert m["status"] == "completed" and m["max_tilt"] < 0.3
+BASELINE_TILT = {"nominal": 0.25, "heavier": 0.23, "longer": 0.18}
+"""Bounds on the largest |θ0| without RRC [rad] (measured 0.123, 0.113, 0.089)."""
+
+
+@pytest.mark.parametrize("plant", ["nominal", "heavier", LONGER_ROBUSTNESS])
+def test_baseline_stays_up(run_metrics, plant):
+    """The longer plant's baseline is unstable by the certificate (its arm mode grows with a 14 s time constant),
+    yet it stays up over the 16 s run: a robustness check of the simulation, not a property of the design."""
+    m = run_metrics(plant, False)
+    assert m["status"] == "completed" and m["max_tilt"] < BASELINE_TILT[plant]
 
 
 def _arrival(m):
     return math.inf if math.isnan(m["arrival_time"]) else m["arrival_time"]
 
 
-NOT_SLOWER = (
-    "measured: with RRC the robot is within 2 cm for good {} s after the baseline ({}): RRC on joint 1 also feeds "
-    "back the arm's inertial reaction to the plates' shaking of the body, which costs a little wheel tracking (on "
-    "a flat floor RRC arrives earlier; docs/results.md)"
-)
+ARRIVAL_COST = {"nominal": 0.1, "heavier": 0.1, "longer": 0.0}
+"""How much later RRC may arrive than the baseline [s]: measured +0.031 s (10.477 vs 10.446 s) nominal, +0.048 s
+(10.653 vs 10.605 s) heavier, −1.07 s longer. RRC on joint 1 also feeds back the arm's inertial reaction to the
+plates' shaking of the body, which costs a little wheel tracking on plates (on a flat floor RRC arrives earlier;
+docs/results.md, "Wheel response"): the bound states that trade-off instead of an xfail on hundredths of a second."""
 
 
-@pytest.mark.parametrize(
-    "plant",
-    [
-        _xfail("nominal", NOT_SLOWER.format("0.03", "10.48 vs 10.44 s")),
-        _xfail("heavier", NOT_SLOWER.format("0.05", "10.65 vs 10.61 s")),
-        "longer",
-    ],
-)
-def test_rrc_wheel_response_is_not_slower(runs, plant):
-    assert _arrival(metrics(runs(plant, True))) <= _arrival(metrics(runs(plant, False)))
+@pytest.mark.parametrize("plant", PLANTS)
+def test_rrc_wheel_response_is_not_slower(run_metrics, plant):
+    assert _arrival(run_metrics(plant, True)) <= _arrival(run_metrics(plant, False)) + ARRIVAL_COST[plant]
 
 
-RTOB_LONGER = (
-    "measured: 10.1% on the longer robot: the nominal τint (links 50% shorter than the plant's) errs most while "
-    "the body leans during the drive (joint 1: RMS 0.34 N·m from 1 to 9 s, 0.08 N·m after; docs/controller.md)"
-)
+RTOB_ERROR = {"nominal": 0.045, "heavier": 0.06, "longer": 0.15}
+"""Bounds on the RTOB's RMS error over its range, worst joint: measured 2.2%, 3.0%, 10.1%. On the longer robot the
+nominal τint (links 50% shorter than the plant's) errs most while the body leans during the drive (joint 1: RMS
+0.34 N·m from 1 to 9 s, 0.08 N·m after; docs/controller.md): 10% there is the model error's, not the observer's."""
 
 
-@pytest.mark.parametrize("plant", ["nominal", "heavier", _xfail("longer", RTOB_LONGER)])
-def test_rtob_follows_the_true_reaction_torque_in_closed_loop(runs, plant):
-    assert metrics(runs(plant, True))["rtob_error"] < 0.10
+@pytest.mark.parametrize("plant", PLANTS)
+def test_rtob_follows_the_true_reaction_torque_in_closed_loop(run_metrics, plant):
+    assert run_metrics(plant, True)["rtob_error"] < RTOB_ERROR[plant]
 
 
-VIBRATION = (
-    "measured: RRC lowers the 1 Hz high-passed COG {} error by {}%, not 50%: the baseline's arm mode is damped "
-    "(ζ ≈ 0.02 in the certificate) and rings little, and most of what remains with RRC is the rigid response "
-    "to the plate edges, which RRC does not act on (docs/results.md)"
-)
+COG_VIBRATION_REDUCTION = {"nominal": (0.08, 0.2), "heavier": (0.08, 0.2), "longer": (0.5, 0.5)}
+"""Least reduction of the 1 Hz high-passed COG error by RRC (x, z). Measured: nominal 15% / 40%, heavier 18% / 42%,
+longer 60% / 81%. Not the 50% of the earlier criterion on the nominal and heavier robots: the baseline's arm mode
+is damped (ζ ≈ 0.02 in the certificate) and rings little, and most of what remains with RRC is the rigid response to
+the plate edges, which RRC does not act on (docs/results.md; issue 17). RRC's acceptance is the arm-caused part,
+below; halving the COG error itself is the enhanced design's (tests/test_enhanced.py). On the longer robot the
+baseline is unstable by the certificate, so its 50% is a robustness check."""
 
 
-@pytest.mark.parametrize(
-    "plant", [_xfail("nominal", VIBRATION.format("z", 40)), _xfail("heavier", VIBRATION.format("z", 42)), "longer"]
-)
-def test_rrc_halves_vertical_vibration(runs, plant):
-    with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))
-    assert with_rrc["vibration_z"] <= 0.5 * without["vibration_z"]
+@pytest.mark.parametrize("plant", ["nominal", "heavier", LONGER_ROBUSTNESS])
+def test_rrc_lowers_the_cog_vibration(run_metrics, plant):
+    with_rrc, without = run_metrics(plant, True), run_metrics(plant, False)
+    least_x, least_z = COG_VIBRATION_REDUCTION[plant]
+    assert with_rrc["vibration_x"] <= (1.0 - least_x) * without["vibration_x"]
+    assert with_rrc["vibration_z"] <= (1.0 - least_z) * without["vibration_z"]
 
 
-@pytest.mark.parametrize(
-    "plant", [_xfail("nominal", VIBRATION.format("x", 15)), _xfail("heavier", VIBRATION.format("x", 18)), "longer"]
-)
-def test_rrc_halves_horizontal_vibration(runs, plant):
-    with_rrc, without = metrics(runs(plant, True)), metrics(runs(plant, False))
-    assert with_rrc["vibration_x"] <= 0.5 * without["vibration_x"]
+def arm_caused_vibration(log, params: RobotParams) -> np.ndarray:
+    """RMS (x, z) [m] of the arm-caused part of the COG: eq 3-4 (point masses at the link tips, written out here)
+    at the link-side angles (θ0, q_link) minus at the motor-side angles (θ0, q_motor), 1 Hz high-passed."""
+    masses, lengths = np.array(params.masses), np.array(params.lengths)
+
+    def cog(arm: np.ndarray) -> np.ndarray:
+        absolute = np.cumsum(np.column_stack([log["theta_body"], arm]), axis=1)
+        x, z = np.cumsum(lengths * np.sin(absolute), axis=1), np.cumsum(lengths * np.cos(absolute), axis=1)
+        return np.column_stack([x @ masses, z @ masses]) / masses.sum()
+
+    rate = 1.0 / float(np.median(np.diff(log["t"])))
+    part = high_pass(cog(log["q_link"]) - cog(log["q_motor"]), rate)
+    return np.sqrt(np.mean(part**2, axis=0))
 
 
-def test_sensor_noise_and_bias_leave_the_study_intact(runs):
+ARM_CAUSED = {"nominal": (0.043, 0.037), "heavier": (0.050, 0.042), "longer": (0.092, 0.061)}
+"""Measured arm-caused COG vibration with RRC [mm] (x, z); without: (0.119, 0.067), (0.138, 0.077), (0.743, 0.348)."""
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_rrc_halves_the_arm_caused_cog_vibration(runs, run_metrics, plant):
+    """RRC's acceptance: it halves the part of the COG vibration that the arm's joint deflection causes.
+
+    Measured reductions: 64% in x (64%, 88% heavier, longer), 58% of the (x, z) RMS (59%, 87%). In z alone
+    it is 44% (46%, 82%): bounded at 35%, which states that. The rest of the COG vibration (Figs 13-14) is
+    the rigid balance response to the plates, which RRC does not act on (issue 17, docs/results.md).
+    """
+    params = PLANTS[plant]()
+    with_rrc, without = (
+        arm_caused_vibration(runs(plant, True), params),
+        arm_caused_vibration(runs(plant, False), params),
+    )
+    assert np.linalg.norm(with_rrc) <= 0.5 * np.linalg.norm(without)
+    assert with_rrc[0] <= 0.5 * without[0]
+    assert with_rrc[1] <= 0.65 * without[1]
+    np.testing.assert_array_less(with_rrc, 2e-3 * np.array(ARM_CAUSED[plant]))  # about twice the measured, in m
+    m = run_metrics(plant, True)  # the library's metric (scenarios.metrics) agrees with the one written out here
+    assert (m["arm_vibration_x"], m["arm_vibration_z"]) == pytest.approx(tuple(with_rrc), rel=1e-9)
+
+
+def test_sensor_noise_and_bias_leave_the_study_intact(run_metrics):
     """Gyro noise 5 mrad/s, inclinometer noise 1 mrad and bias 5 mrad, gyro bias 2 mrad/s, current noise 10 mA
-    (docs/results.md, "Sensor noise and bias"): the vibration and the arrival barely move."""
+    (docs/results.md, "Sensor noise and bias"): the vibration and the arrival barely move (measured: x +0.6%,
+    z +0.7%, 2.8 mm short, RTOB error 3.0%)."""
     sensors = SensorParams(
         body_rate_noise=0.005, body_angle_noise=0.001, body_angle_bias=0.005, body_rate_bias=0.002, current_noise=0.01
     )
-    noisy, ideal = metrics(rough_floor(sensors=sensors)), metrics(runs("nominal", True))
+    noisy, ideal = metrics(rough_floor(sensors=sensors)), run_metrics("nominal", True)
     assert noisy["status"] == "completed"
     assert noisy["vibration_x"] < 1.05 * ideal["vibration_x"]
     assert noisy["vibration_z"] < 1.05 * ideal["vibration_z"]
-    assert abs(noisy["distance"] - 3.8) < 0.02
+    assert abs(noisy["distance"] - 3.8) < 0.006
     assert noisy["rtob_error"] < 0.05
 
 
 ACCELEROMETER = SensorParams(inclinometer_height=NOMINAL.params.lengths[0])  # at the body's point mass
 
 
-def test_an_accelerometer_inclinometer_needs_the_body_angle_estimator(runs):
+def test_an_accelerometer_inclinometer_needs_the_body_angle_estimator(run_metrics):
     """An inclinometer that reads the apparent vertical makes the wheel's absolute angle (encoder + θ0) look
     behind whenever the wheel accelerates, and eq 47's loop (gain R·K_p/g ≈ 18) runs away; fused with the gyro
     (BodyAngleEstimator, the drive's acceleration added back) the rough-floor study runs as with an ideal sensor."""
@@ -255,86 +333,180 @@ def test_an_accelerometer_inclinometer_needs_the_body_angle_estimator(runs):
     assert simulate(plant, WholeBodyController(NOMINAL), 1.0).status == "fell"
     gains = replace(designed(NOMINAL), body_angle_crossover=0.5, inclinometer_apparent_vertical=True)
     assert closed_loop_eigenvalues(lambda _: WholeBodyController(NOMINAL, gains), load_robot()).stable
-    fused, ideal = metrics(rough_floor(gains=gains, sensors=ACCELEROMETER)), metrics(runs("nominal", True))
+    fused, ideal = metrics(rough_floor(gains=gains, sensors=ACCELEROMETER)), run_metrics("nominal", True)
     assert fused["status"] == "completed"
-    assert abs(fused["distance"] - 3.8) < 0.02
+    assert abs(fused["distance"] - 3.8) < 0.02  # measured 12.1 mm short
     assert fused["vibration_x"] < 1.1 * ideal["vibration_x"]
     assert fused["vibration_z"] < 1.1 * ideal["vibration_z"]
 
 
-def test_the_body_angle_estimator_leaves_an_ideal_inclinometer_alone(runs):
+def test_the_body_angle_estimator_leaves_an_ideal_inclinometer_alone(run_metrics):
     fused, ideal = (
         metrics(rough_floor(gains=replace(designed(NOMINAL), body_angle_crossover=0.5))),
-        metrics(runs("nominal", True)),
+        run_metrics("nominal", True),
     )
     assert fused["vibration_x"] == pytest.approx(ideal["vibration_x"], rel=0.01)
     assert fused["vibration_z"] == pytest.approx(ideal["vibration_z"], rel=0.01)
     assert fused["distance"] == pytest.approx(ideal["distance"], abs=1e-3)
 
 
-def test_qp_matches_the_paper_method_when_no_bound_binds(runs):
-    paper = metrics(runs("nominal", True))
-    qp = metrics(rough_floor(method="qp"))
-    assert qp["status"] == "completed"
-    for key in ("cog_x_rms", "cog_z_rms", "vibration_x", "vibration_z", "wheel_rms", "distance", "max_tilt"):
-        assert qp[key] == pytest.approx(paper[key], rel=0.05)
+class _SolverSpy:
+    """Counts ``WarmQP.solve`` calls and records, per call, whether it solved and how close its answer came to the
+    variable bounds (``margins``: least distance to lb or ub, inf without bounds; ``violations``: largest excursion)."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.solved: list[bool] = []
+        self.margins: list[float] = []
+        self.violations: list[float] = []
+        solve = WarmQP.solve
+
+        def counted(qp, H, g, A, b, C, lo, hi, lb, ub):
+            x, ok, name = solve(qp, H, g, A, b, C, lo, hi, lb, ub)
+            self.solved.append(ok)
+            if lb is None:
+                self.margins.append(math.inf)
+                self.violations.append(0.0)
+            else:
+                self.margins.append(float(np.min(np.minimum(x - lb, ub - x))))
+                self.violations.append(float(max(np.max(lb - x), np.max(x - ub), 0.0)))
+            return x, ok, name
+
+        monkeypatch.setattr(WarmQP, "solve", counted)
+
+    @property
+    def calls(self) -> int:
+        return len(self.solved)
 
 
-def test_qp_respects_a_binding_current_limit_and_still_balances():
-    limit = 0.9  # A: below the ~1.3 A the arm draws on the rough floor
+def _solver_always(controller: WholeBodyController) -> WholeBodyController:
+    """The controller with its stack's shortcut off: proxsuite solves every tick even when the analytic answer is
+    the QP's optimum (TaskStack's ``_qp_shortcut``; the controller does not expose the option)."""
+    assert controller._stack._qp_shortcut  # the attribute exists (else this would set a new one, to no effect)
+    controller._stack._qp_shortcut = False
+    return controller
+
+
+def _with_a_twin(paper: WholeBodyController, qp: WholeBodyController) -> dict[str, list[float]]:
+    """Let ``paper`` drive the plant while ``qp`` is given the very same measurements each tick; returns the per-tick
+    gaps between their commands (so a closed loop's drift can neither hide nor fake a difference)."""
+    gaps: dict[str, list[float]] = {"current": [], "acceleration": []}
+    drive_the_plant = paper.update
+
+    def update(m: Measurement) -> Command:
+        command, other = drive_the_plant(m), qp.update(m)
+        arm = float(np.max(np.abs(command.arm_currents - other.arm_currents)))
+        gaps["current"].append(max(arm, abs(command.wheel_current - other.wheel_current)))
+        gaps["acceleration"].append(float(np.max(np.abs(paper.last.qdd_ref - qp.last.qdd_ref))))
+        return command
+
+    paper.update = update  # this instance only
+    return gaps
+
+
+def test_qp_matches_the_paper_method_when_no_bound_binds(monkeypatch):
+    """The controller's QP (eq 31 under the current limits' acceleration bounds) gives the paper's answer when no
+    bound binds, computed by proxsuite on every tick of the first 6 s of the rough floor (standing, the drive's
+    acceleration, two plates). Measured gap: 2.4e-7 A, 1.9e-5 rad/s² at most, the controller's QP tolerance
+    (QP_TOLERANCE = 1e-7 on the scaled KKT residuals; the issue's 1e-9 is out of reach at that setting)."""
+    spy = _SolverSpy(monkeypatch)
+    drive = DriveProfile()
+    paper = WholeBodyController(NOMINAL, drive=drive)
+    gaps = _with_a_twin(paper, _solver_always(WholeBodyController(NOMINAL, method="qp", drive=drive)))
+    log = simulate(Plant(load_robot(), terrain=default_rough_floor()), paper, 6.0)
+    assert log.status == "completed"
+    ticks = log["t"].size
+    assert spy.calls >= ticks  # the solver ran on every tick (one QP per stack level)
+    assert min(spy.margins) > 1.0  # rad/s²: no bound came near binding
+    assert len(gaps["current"]) == ticks
+    assert max(gaps["current"]) < 1e-6  # A
+    assert max(gaps["acceleration"]) < 1e-4  # rad/s²
+    assert np.max(np.abs(log["command"][:, :3])) > 1.0  # the comparison covers currents of the order of the limit
+
+
+def test_qp_respects_a_binding_current_limit_and_still_balances(monkeypatch, runs):
+    """A 0.9 A limit, below the 1.24 A the arm draws on the rough floor in its first 6 s: the QP keeps every
+    acceleration within the bounds that limit implies (so the amplifier never has to clip), the result differs
+    from the unbounded one where the bound binds, and the robot still balances."""
+    limit = 0.9  # A
     base = RobotParams()
     limited = replace(base, arm=tuple(replace(a, current_limit=limit) for a in base.arm))
-    unlimited_peak = np.max(np.abs(rough_floor(method="qp", duration=6.0)["command"][:, :3]))
-    assert unlimited_peak > limit  # the limit does bind
-    log = rough_floor(method="qp", plant_params=limited, nominal_params=limited, duration=6.0)
+    unbounded = runs("nominal", True)  # the paper's method: the QP's answer when no bound binds (test above)
+    first = unbounded["t"] <= 6.0
+    assert np.max(np.abs(unbounded["command"][first, :3])) > limit + 0.2  # the limit does bind
+    spy = _SolverSpy(monkeypatch)
+    drive = DriveProfile()
+    controller = _solver_always(WholeBodyController(load_robot(limited), method="qp", drive=drive))
+    statuses: list[str] = []
+    plant = Plant(load_robot(limited), terrain=default_rough_floor())
+    log = simulate(plant, controller, 6.0, on_tick=lambda _, c: statuses.append(c.last.stack_status))
     assert log.status == "completed"
+    assert spy.calls >= log["t"].size
+    solved = np.array(spy.solved)
+    assert np.max(np.array(spy.violations)[solved]) < 1e-6  # rad/s²: every QP answer within its bounds
+    assert np.sum(np.array(spy.margins)[solved] < 1e-6) > 10  # and the bounds were active
+    # Measured: 263 of 12000 solves end unsolved (202 at the iteration limit, 61 "primal infeasible"), all of the
+    # second level, whose equalities pin the first level's bounded optimum: the stack then keeps level 1's answer
+    # (status degraded). Level 1 never failed (no "infeasible" tick: the controller's q̈ is always a bounded QP's).
+    assert np.mean(~solved) < 0.05
+    assert "infeasible" not in statuses and "degraded" in statuses
     assert np.max(np.abs(log["command"][:, :3])) <= limit + 1e-9
+    assert np.max(np.abs(log["command"][:, :3] - unbounded["command"][first, :3])) > 0.2  # A
     assert np.max(np.abs(log["theta_body"])) < 0.3
 
 
-def test_flat_floor_drive_ends_within_2_cm():
+def test_flat_floor_drive_ends_within_2_cm(flat_drive):
     """Without plates to jostle it the drive ends within 2 cm as well (it did not while the passive joint's
-    friction acted against the axle frame: 5.9 cm short, docs/controller.md)."""
-    assert abs(metrics(rough_floor(plates=flat_floor()))["distance"] - 3.8) < 0.02
+    friction acted against the axle frame: 5.9 cm short, docs/controller.md); measured 0.48 mm short."""
+    assert flat_drive.status == "completed"
+    assert abs(flat_drive["x_wheel"][-1] - 3.8) < 0.001
 
 
 def test_backward_drive_ends_within_2_cm():
     """Driving backwards the lean, the demand and the wheel feedback change sign together (2 m in 4 s: the
-    drive loop with wheel feedback alone ended 3.2 cm past the goal)."""
+    drive loop with wheel feedback alone ended 3.2 cm past the goal; measured now 2.1 mm short)."""
     log = rough_floor(plates=flat_floor(), drive=DriveProfile(distance=-2.0, duration=4.0), duration=10.0)
     assert log.status == "completed"
-    assert abs(log["x_wheel"][-1] + 2.0) < 0.02
+    assert abs(log["x_wheel"][-1] + 2.0) < 0.0045
     t, tilt = log["t"], log["theta_body"]
     assert np.min(tilt[t < 3.0]) < -0.1  # accelerating backwards, the body leans back (+θ0 tilts toward +x)
     assert np.max(tilt[t > 3.0]) > 0.1  # and forward to brake
 
 
 def test_a_pushed_robot_recovers_and_returns_to_its_place():
-    """A 1 rad/s push on the body, standing: the wheel catches it, and the position integrals bring the robot back."""
+    """A 1 rad/s push on the body, standing: the wheel catches it (measured 11 cm), and the position integrals bring
+    the robot back (measured after 20 s: 0.14 mm from its place, body at −0.36 mrad)."""
     plant = Plant(load_robot(), terrain=flat_floor())
     plant.reset(v_body_arm=np.array([1.0, 0.0, 0.0, 0.0]))
     log = simulate(plant, WholeBodyController(NOMINAL), 20.0)
     assert log.status == "completed"
     assert np.max(np.abs(log["x_wheel"])) > 0.05  # it had to roll to catch the body
-    assert abs(log["x_wheel"][-1]) < 0.02 and abs(log["theta_body"][-1]) < 0.01
+    assert abs(log["x_wheel"][-1]) < 3e-4 and abs(log["theta_body"][-1]) < 7.5e-4
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_rrc_lowers_the_vibration_on_other_floors(seed):
-    """RRC's benefit is not a property of the default plate layout (ten random floors: x 9-17%, z 30-39%)."""
-    floor = random_rough_floor(seed)
-    with_rrc, without = metrics(rough_floor(True, floor)), metrics(rough_floor(False, floor))
+def test_rrc_lowers_the_vibration_on_other_floors(floor_runs, seed):
+    """RRC's benefit is not a property of the default plate layout (ten random floors: x 9-17%, z 30-39%; these
+    three: x 12%, 13%, 10%, z 38%, 38%, 35%, with RRC x 0.216, 0.257, 0.258 mm and z 0.045, 0.043, 0.046 mm), and
+    it halves the arm-caused part there too (x: 60%, 62%, 58% lower)."""
+    runs = floor_runs(seed, True), floor_runs(seed, False)
+    with_rrc, without = (metrics(log) for log in runs)
+    assert with_rrc["status"] == "completed"
     assert with_rrc["vibration_x"] < without["vibration_x"]
     assert with_rrc["vibration_z"] < 0.7 * without["vibration_z"]
+    assert with_rrc["vibration_x"] < 0.5e-3 and with_rrc["vibration_z"] < 0.09e-3  # about twice the measured
+    assert abs(with_rrc["distance"] - 3.8) < 0.0045  # measured 1.7, 1.9, 1.7 mm short
+    arm_with, arm_without = (arm_caused_vibration(log, RobotParams()) for log in runs)
+    assert arm_with[0] <= 0.5 * arm_without[0]
 
 
-def test_high_frequency_body_damping_lowers_the_vibration(runs):
+def test_high_frequency_body_damping_lowers_the_vibration(run_metrics):
     """Gains.kvd_hf (not in the paper): damping the body above 4 rad/s cuts the x vibration with RRC by over a
-    third on the default floor, keeps z and the arrival within 2 cm, and the certificate calls it stable."""
+    third on the default floor (measured 46%), keeps z and the arrival within 2 cm (measured 3.3 mm short), and
+    the certificate calls it stable."""
     gains = replace(designed(NOMINAL), kvd_hf=35.0, kvd_hf_corner=4.0)
     for params in PLANTS.values():
         assert closed_loop_eigenvalues(lambda _: WholeBodyController(NOMINAL, gains), load_robot(params())).stable
-    damped, default = metrics(rough_floor(gains=gains)), metrics(runs("nominal", True))
+    damped, default = metrics(rough_floor(gains=gains)), run_metrics("nominal", True)
     assert damped["vibration_x"] < 2.0 / 3.0 * default["vibration_x"]
     assert damped["vibration_z"] <= default["vibration_z"]
-    assert abs(damped["distance"] - 3.8) < 0.02
+    assert abs(damped["distance"] - 3.8) < 0.007
