@@ -555,6 +555,15 @@ def _rough_floor_gains(args: argparse.Namespace) -> Any:
     return replace(designed(load_robot()), **options) if options else None
 
 
+@contextlib.contextmanager
+def _setting_errors() -> Iterator[None]:
+    """A ValueError or TypeError of the library while the options become its objects is a :class:`UsageError`."""
+    try:
+        yield
+    except (ValueError, TypeError) as err:
+        raise UsageError(str(err).splitlines()[0]) from None
+
+
 def _check_duration(duration: float, gains: Any, plant: Any) -> None:
     """``--duration`` gives at least one log row and a log that fits in memory (before any simulation)."""
     from .gains import Gains
@@ -631,11 +640,14 @@ def run_rough_floor(args: argparse.Namespace) -> int:
         from .terrain import rough_floor as default_rough_floor
         from .viewer import live_view_callback, save_log_replay
 
-        terrain = default_rough_floor() if args.plates is None else Terrain(args.plates)
-        sensors = SensorParams(seed=args.seed, inclinometer_height=args.accelerometer, **(NOISE if args.noise else {}))
+        with _setting_errors():
+            terrain = default_rough_floor() if args.plates is None else Terrain(args.plates)
+            noise = NOISE if args.noise else {}
+            sensors = SensorParams(seed=args.seed, inclinometer_height=args.accelerometer, **noise)
+            gains = _rough_floor_gains(args)
+            plant = Plant(load_robot(), terrain=terrain, sensors=sensors)
+        _check_duration(args.duration, gains, plant)
         runs = [r for r in ROUGH_FLOOR_RUNS if not (args.no_rrc and r[2]) and not (args.rrc_only and not r[2])]
-        gains = _rough_floor_gains(args)
-        _check_duration(args.duration, gains, Plant(load_robot(), terrain=terrain, sensors=sensors))
         folder = outputs.path
         viewer = _open_viewer(terrain) if args.view else None
         logs = {}
