@@ -67,6 +67,12 @@ def test_certificate_agrees_with_simulation_about_an_unstable_set():
     plant.reset(q_body_arm=np.array([0.01, *NOMINAL.params.nominal_arm_pose]))
     log = simulate(plant, WholeBodyController(NOMINAL, table_vii()), 40.0)
     assert np.max(np.abs(log["x_wheel"])) > 1.0
+
+
+def test_certificate_agrees_with_simulation_about_a_stable_set():
+    """The designed gains, from the same 10 mrad tilt: the robot stands still where it started (a separate test
+    from the unstable set's, so that the two 40 s runs can go to different xdist workers)."""
+    plant = Plant(load_robot(), terrain=flat_floor())
     plant.reset(q_body_arm=np.array([0.01, *NOMINAL.params.nominal_arm_pose]))
     log = simulate(plant, WholeBodyController(NOMINAL), 40.0)
     assert np.max(np.abs(log["x_wheel"][-1000:])) < 2e-5  # measured 9.2 µm
