@@ -19,7 +19,7 @@ that the paper's controller lacks, both measured (``docs/enhanced.md``):
   are the motor rates less the deflection's pseudo-derivative at ``deflection_rate_cutoff``. ``False`` (default):
   the static deflection τint/K only, as the paper's controller.
 
-What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 4 rad/s
+What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 8 rad/s
 (``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of
 :mod:`wbc_twmm.bound`) and K_r per joint from eq 20. The numbers, and why the structural options are off by default
 (the arm-only task arrives later, the link-side COG rings more), are in ``docs/enhanced.md``.
@@ -58,7 +58,11 @@ DEFAULT_BODY_ACCELERATION_CUTOFF = 200.0
 _STANDING = (0.0, 0.0, 0.0, 0.0)
 
 BODY_DAMPING_HF = 60.0
-"""K_vd,hf [1/s] of :func:`enhanced_gains` (above ``Gains.kvd_hf_corner`` = 4 rad/s; ``docs/enhanced.md``)."""
+"""K_vd,hf [1/s] of :func:`enhanced_gains` (``docs/enhanced.md``)."""
+
+BODY_DAMPING_CORNER = 8.0
+"""ω_c [rad/s] above which :data:`BODY_DAMPING_HF` acts: at 4 rad/s (the library's default) it slows the longer
+robot's drive loop to −0.16 ± 2.01j s⁻¹; at 8 rad/s every plant's slowest mode is about −0.5 s⁻¹."""
 
 REACTION_GAIN_CAP = 60.0
 """Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, which rings (``docs/enhanced.md``)."""
@@ -67,15 +71,16 @@ REACTION_GAIN_CAP = 60.0
 def enhanced_gains(robot: TwmmRobot) -> Gains:
     """The gains of the enhanced design: :func:`~wbc_twmm.gains.designed` with two changes.
 
-    - Body damping above ω_c = 4 rad/s, K_vd + K_vd,hf·s/(s + ω_c) with K_vd,hf = :data:`BODY_DAMPING_HF` (eq 40's
-      damping where plate edges shake the body; the slow drive loop keeps its design).
+    - Body damping above ω_c = :data:`BODY_DAMPING_CORNER`, K_vd + K_vd,hf·s/(s + ω_c) with K_vd,hf =
+      :data:`BODY_DAMPING_HF` (eq 40's damping where plate edges shake the body; the slow drive loop keeps its
+      design).
     - RRC per joint by eq 20, K_r,k = 4/M_a,k with M_a,k the link-side inertia M_kk at the nominal pose (15.8, 37.8
       and 247 → capped at :data:`REACTION_GAIN_CAP`), instead of Table VI's 10.4 on every joint.
     """
     pose = np.array([0.0, *robot.params.nominal_arm_pose])
     inertia = robot.mass_matrix_diagonal(pose)[1:]
     kr = tuple(float(min(4.0 / m, REACTION_GAIN_CAP)) for m in inertia)
-    return replace(designed(robot), kvd_hf=BODY_DAMPING_HF, kr=kr)
+    return replace(designed(robot), kvd_hf=BODY_DAMPING_HF, kvd_hf_corner=BODY_DAMPING_CORNER, kr=kr)
 
 
 class EnhancedController:
