@@ -185,16 +185,17 @@ class OutputSet:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             raise OutputPathError(f"cannot create the folder {parent}: {err.strerror or err}") from None
-        self._clean_stale()
         self.path = parent / f".{self.out.name}.{_STAGING}-{os.getpid()}"
-        try:
-            if self.path.exists():
-                shutil.rmtree(self.path)
-            self.path.mkdir()
-        except OSError as err:
-            raise OutputPathError(f"cannot write in {parent}: {err.strerror or err}") from None
         self.committed = False
-        _OPEN.add(self)
+        with signals_held():  # the staging folder exists only while this set is registered for discarding
+            self._clean_stale()
+            try:
+                if self.path.exists():
+                    shutil.rmtree(self.path)
+                self.path.mkdir()
+            except OSError as err:
+                raise OutputPathError(f"cannot write in {parent}: {err.strerror or err}") from None
+            _OPEN.add(self)
 
     def _siblings(self, stage: str) -> list[tuple[Path, int]]:
         pattern = re.compile(rf"^\.{re.escape(self.out.name)}\.{stage}-(\d+)$")
