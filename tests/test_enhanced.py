@@ -1,6 +1,6 @@
 """The enhanced design of issue #17 and the bound: acceptance on the rough floor, certificate, the bound's checks.
 
-Five 16 s rough-floor runs in all, shared through a module-scoped fixture: on the default floor the paper baseline
+Five 16 s rough-floor runs in all, shared through the session (conftest.py): on the default floor the paper baseline
 (rrc=False), the paper with RRC and the enhanced design; on a random floor never used in the design (seed 7) the
 baseline and the enhanced design. The heavier and longer robots' runs are in ``docs/enhanced_design.py`` (their
 certificates are checked here).
@@ -27,7 +27,7 @@ from wbc_twmm.controller import SensorFault, WholeBodyController
 from wbc_twmm.enhanced import EnhancedController, enhanced_gains
 from wbc_twmm.params import RobotParams, heavier, longer
 from wbc_twmm.plant import Plant
-from wbc_twmm.scenarios import metrics, rough_floor
+from wbc_twmm.scenarios import rough_floor
 from wbc_twmm.terrain import Terrain, random_rough_floor
 
 NOMINAL = load_robot()
@@ -36,15 +36,16 @@ LIMITS = np.array([10.0, 10.0, 10.0, 15.0])
 
 
 @pytest.fixture(scope="module")
-def runs():
-    cache = {}
+def runs(shared_runs, run_metrics):
+    """Metrics of each run, simulated once per session for all xdist workers (conftest.py's ``shared_runs``); the
+    paper's runs on the default floor are the ones tests/test_controller.py uses."""
 
     def get(design, rrc, floor="default"):
-        key = (design, rrc, floor)
-        if key not in cache:
-            plates = None if floor == "default" else random_rough_floor(HELD_OUT_FLOOR)
-            cache[key] = metrics(rough_floor(rrc=rrc, plates=plates, design=design))
-        return cache[key]
+        if design == "paper" and floor == "default":
+            return run_metrics("nominal", rrc)
+        plates = None if floor == "default" else random_rough_floor(HELD_OUT_FLOOR)
+        name = f"enhanced_study-{design}-rrc{int(rrc)}-{floor}"
+        return shared_runs.metrics(name, lambda: rough_floor(rrc=rrc, plates=plates, design=design))
 
     return get
 
@@ -77,12 +78,12 @@ Z_NOT_HALVED = (
     [
         pytest.param(
             "default",
-            marks=pytest.mark.xfail(strict=True, reason=Z_NOT_HALVED.format("48% (0.0359 vs 0.0689 mm)", "default")),
+            marks=pytest.mark.xfail(strict=True, reason=Z_NOT_HALVED.format("48% (0.0358 vs 0.0689 mm)", "default")),
         ),
         pytest.param(
             "random",
             marks=pytest.mark.xfail(
-                strict=True, reason=Z_NOT_HALVED.format("44% (0.0387 vs 0.0694 mm)", "seed-7 random")
+                strict=True, reason=Z_NOT_HALVED.format("43% (0.0394 vs 0.0694 mm)", "seed-7 random")
             ),
         ),
     ],
