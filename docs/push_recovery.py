@@ -9,7 +9,8 @@ A push adds ω0 [rad/s] to the body rate θ̇0 at one instant (an angular impuls
 stayed below 0.5 rad). :func:`wbc_twmm.sweep.threshold.largest_survived` bisects ω0 per condition, all four
 conditions of a round in parallel on a local process pool; the rows are kept in ``OUT/push.sqlite``, so a rerun
 costs only the runs of the figure. Prints the table that ``docs/results.md`` quotes (with the largest tilt and the
-recovery time of the largest push survived: from the push until θ0 stays within 0.01 rad of the unpushed run's) and
+recovery time of the largest push survived: from the push until θ0 stays within 0.01 rad of the unpushed run's;
+"> T" when it is not yet back at the end of the run) and
 writes ``docs/figures/push_recovery.png``: the thresholds, and θ0(t) of the largest push survived in each condition.
 """
 
@@ -61,8 +62,9 @@ def main() -> None:
         after = log["t"] >= case["push.time"]
         off = (abs(log["theta_body"] - reference["theta_body"])[after] > 0.01).nonzero()[0]
         recovery = log["t"][after][off[-1]] - case["push.time"] if off.size else 0.0
+        settled = f"{recovery:.2f}" if not off.size or off[-1] + 1 < after.sum() else f"> {recovery:.2f}"
         tilt = abs(log["theta_body"]).max()
-        print(f"{label:<24} {t.survived:>17.3f} {fell:>16} {t.runs:>5} {tilt:>11.3f} {recovery:>13.2f}")
+        print(f"{label:<24} {t.survived:>17.3f} {fell:>16} {t.runs:>5} {tilt:>11.3f} {settled:>13}")
     fig, (bars, traces) = plt.subplots(1, 2, figsize=(11, 4))
     labels = list(found)
     bars.barh(labels, [found[c].survived for c in labels], color=["C0", "C1", "C0", "C1"])
