@@ -339,3 +339,41 @@ def test_axis_weights_trade_rows_inside_a_weighted_group(robots):
     np.testing.assert_allclose(qdd, np.linalg.lstsq(rows, rhs, rcond=None)[0], atol=1e-8)
     with pytest.raises(ValueError, match="axis_weights must be positive"):
         FrameTask(model, "ee_link", axis_weights=[1.0, 0.0, 1.0, 1.0, 1.0, 1.0])
+
+
+@pytest.mark.parametrize(("method", "ticks"), [("nullspace", 5000), ("qp", 1000)])
+def test_unreachable_pose_at_a_singular_start_stays_bounded(robots, method, ticks):
+    """ur5 from its stretched neutral pose (singular) toward a pose 2 m away: no NaN, bounded q̈, degraded.
+
+    The QP's bounds bind on most ticks (≈ 2 ms each), hence fewer of them; the stack's own tests run 5000 ticks of
+    every method at a singular pose.
+    """
+    from wbc_twmm.tasks import JointLimits
+
+    model = robots["ur5"].model
+    q0 = np.zeros(6)  # the stretched arm: the hand Jacobian loses rank
+    far = placement(model, q0, "ee_link") * pin.SE3(np.eye(3), np.array([2.0, 0.5, 1.0]))
+    hand = FrameTask(model, "ee_link", kp=100.0, kd=20.0)
+    hand.set_target(far)
+    posture = PostureTask(model, kp=1.0, kd=2.0)
+    posture.set_target(q0)
+    qdd_max = 50.0
+    limits = JointLimits.from_model(model, qdd_max=qdd_max, horizon=0.05) if method == "qp" else None
+    damping = 0.05
+    stack = TaskStack(model, [hand, posture], method=method, damping=damping, threshold=0.1, limits=limits)
+    config = Configuration(model, q0, np.zeros(6))
+    statuses = set()
+    for _ in range(ticks):
+        sol = stack.solve(config)
+        assert np.isfinite(sol.qdd).all()
+        statuses.add(sol.status.value)
+        # ‖J⁺‖ ≤ 1/damping whatever σ (variable damping), so ‖q̈‖ ≤ ‖b‖/damping plus the posture's share.
+        b = hand.acceleration - hand.drift
+        bound = np.linalg.norm(b) / damping + np.linalg.norm(posture.acceleration)
+        if method == "qp":
+            assert np.abs(sol.qdd).max() <= qdd_max * (1.0 + 1e-9)
+        else:
+            assert np.linalg.norm(sol.qdd) <= bound
+        config.step(sol.qdd, 1e-3)
+    assert sol.status.value == "degraded" and "infeasible" not in statuses
+    assert np.isfinite(config.q).all() and np.linalg.norm(hand.error) > 1.0  # still out of reach, not lost
