@@ -4,8 +4,8 @@ Run: python docs/enhanced_design.py [--skip-runs] [--skip-bound] [--seeds 100 10
 (about 15 min of CPU with the runs; the certificate and the bound alone take about 2 min)
 
 1. Certificate (``wbc_twmm.certificate``) of the paper baseline (rrc=False), the paper with RRC and the enhanced
-   design on the nominal, heavier and longer plants: stable or not, the slowest mode, the least-damped mode between
-   5 and 120 rad/s (the arm's) and its damping ratio.
+   design on the nominal, heavier and longer plants: stable or not, the slowest mode, the least-damped modes of
+   10-40 rad/s (the arm's lowest modes) and of 5-120 rad/s (with its higher ones), with their damping ratios.
 2. The bound (``wbc_twmm.bound``): the filtered COG error energy per plate edge of the three controllers in the
    linearised loop, the full-information optimum over the control effort, and its second check, the optimal
    full-information controller on the nonlinear plant over a real plate.
@@ -75,8 +75,8 @@ def arm_mode(certificate, band: tuple[float, float] = (5.0, 120.0)) -> tuple[com
 
 def certificates() -> None:
     print(
-        "\n## Certificate (stable; slowest mode [1/s]; the arm's lowest mode (5-30 rad/s) and the least-damped"
-        " mode of 5-120 rad/s [1/s], with their damping ratios)"
+        "\n## Certificate (stable; slowest mode [1/s]; the least-damped arm mode of 10-40 rad/s and that of"
+        " 5-120 rad/s [1/s], with their damping ratios)"
     )
     for design in DESIGNS:
         for plant, params in PLANTS.items():
@@ -84,7 +84,7 @@ def certificates() -> None:
             s = c.continuous[np.abs(np.abs(c.eigenvalues) - 1.0) > 3e-5]
             slow = s[np.argmax(s.real)]
             mode, zeta = arm_mode(c)
-            lowest, zeta_lowest = arm_mode(c, (5.0, 30.0))
+            lowest, zeta_lowest = arm_mode(c, (10.0, 40.0))
             print(
                 f"| {design} | {plant} | {'stable' if c.stable else 'UNSTABLE'} | {slow.real:.2f} {slow.imag:+.2f}j"
                 f" | {lowest.real:.2f} {abs(lowest.imag):+.2f}j, ζ {zeta_lowest:.3f}"
