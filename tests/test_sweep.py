@@ -232,3 +232,17 @@ def test_summary_pairs_rrc_runs_and_bootstraps_the_mean(serial_table, tmp_path):
     assert low < 10.0 < high and high - low == pytest.approx(2 * 1.96 / 20, rel=0.15)  # the normal-theory width
     written = write_report(rows, "plant.preset", tmp_path / "report")
     assert {p.name for p in written} >= {"summary.json", "summary.md", "rows.csv", "reductions.png"}
+
+
+def test_the_design_axis_picks_the_controller_and_its_gains():
+    from dataclasses import replace
+
+    from wbc_twmm.enhanced import enhanced_gains
+    from wbc_twmm.sweep.case import gains
+
+    study = study_from_dict({"name": "d", "grid": {"design": ["paper", "enhanced"]}, "fixed": {"gains.kvd_hf": 1.0}})
+    by_design = {c["design"]: c for c in study.cases()}
+    assert gains(by_design["enhanced"]) == replace(enhanced_gains(load_robot()), kvd_hf=1.0)
+    assert "design" not in study_from_dict(TINY).cases()[0]  # left out unless set: earlier keys unchanged
+    with pytest.raises(StudyError, match="design: must be one of paper, enhanced"):
+        study_from_dict({"name": "d", "fixed": {"design": "magic"}})

@@ -17,6 +17,7 @@ from dataclasses import replace
 
 from ..balance import DriveProfile
 from ..certificate import UnstableGainsWarning
+from ..enhanced import enhanced_gains
 from ..gains import Gains, designed
 from ..logs import RunLog
 from ..model import load_robot
@@ -82,11 +83,16 @@ def _overrides(case: Mapping, group: str) -> dict:
 
 
 def gains(case: Mapping) -> Gains | None:
-    """The designed gains with the case's ``gains.*`` values (a scalar for a per-joint field sets all three)."""
+    """The design's gains with the case's ``gains.*`` values (a scalar for a per-joint field sets all three).
+
+    ``None`` without ``gains.*`` values: the design's own gains (``designed`` for the paper's controller,
+    ``enhanced_gains`` for the enhanced one).
+    """
     values = _overrides(case, "gains")
     if not values:
         return None
-    base = designed(load_robot())
+    design = enhanced_gains if case.get("design") == "enhanced" else designed
+    base = design(load_robot())
     triples = {k: (v,) * len(getattr(base, k)) if isinstance(getattr(base, k), tuple) else v for k, v in values.items()}
     return replace(base, **triples)
 
@@ -120,7 +126,8 @@ def push(case: Mapping) -> Callable[[Plant, object], None] | None:
 def simulate_case(case: Mapping) -> RunLog:
     """The log of one case: ``scenarios.rough_floor`` with the case's floor, plant, gains, sensors, drive, push.
 
-    ``scenario = "standing"`` is the same run with a drive of zero distance. Gains other than the default are
+    ``scenario = "standing"`` is the same run with a drive of zero distance; ``design`` (the paper's controller by
+    default) is :func:`~wbc_twmm.scenarios.rough_floor`'s. Gains other than the default are
     checked by the closed-loop certificate first (an :class:`~wbc_twmm.certificate.UnstableGainsWarning` if unstable).
     """
     drive = DriveProfile(distance=0.0) if case["scenario"] == "standing" else DriveProfile()
@@ -134,6 +141,7 @@ def simulate_case(case: Mapping) -> RunLog:
         sensors=sensors(case),
         drive=drive,
         on_tick=push(case),
+        design=case.get("design", "paper"),
     )
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from ..controller import METHODS
 from ..gains import Gains
 from ..plant import SensorParams
-from ..scenarios import ROUGH_FLOOR_DURATION
+from ..scenarios import DESIGNS, ROUGH_FLOOR_DURATION
 
 SCENARIOS = ("rough_floor", "standing")
 """``rough_floor``: the Section VII drive over the floor; ``standing``: the same robot and floor, no drive."""
@@ -72,9 +72,11 @@ def _axes() -> dict[str, tuple[type, object]]:
 
 
 AXES = _axes()
-"""Axis name -> (type, default). Besides these, ``gains.<field>`` sets a :class:`~wbc_twmm.gains.Gains` field
+"""Axis name -> (type, default). Besides these, ``design`` picks the controller (``scenarios.DESIGNS``: the paper's
+or the enhanced one), ``gains.<field>`` sets a :class:`~wbc_twmm.gains.Gains` field of the design's gains
 (``gains.kr`` one value for all three joints) and ``sensors.<field>`` a :class:`~wbc_twmm.plant.SensorParams`
-field; both default to "as in the default controller / sensors" and are left out of a case unless set."""
+field; they default to the paper's controller, its gains and the default sensors, and are left out of a case
+unless set (so adding them kept the keys of the studies that do not use them)."""
 
 
 class StudyError(ValueError):
@@ -104,6 +106,8 @@ def _axis_type(name: str) -> tuple[type, object]:
     """(type, default) of axis ``name``; gains/sensors axes take their dataclass field's type."""
     if name in AXES:
         return AXES[name]
+    if name == "design":
+        return str, None
     group, _, field_name = name.partition(".")
     if group == "gains" and field_name in _GAIN_FIELDS:
         default = _GAIN_FIELDS[field_name].default
@@ -114,7 +118,9 @@ def _axis_type(name: str) -> tuple[type, object]:
         kind = int if field_name == "seed" else float
         return kind, None
     known = ", ".join(sorted(AXES))
-    raise StudyError(f"{name}: unknown axis (known: {known}, gains.<Gains field>, sensors.<SensorParams field>)")
+    raise StudyError(
+        f"{name}: unknown axis (known: {known}, design, gains.<Gains field>, sensors.<SensorParams field>)"
+    )
 
 
 def _coerce(name: str, value: object) -> object:
@@ -135,6 +141,7 @@ def _coerce(name: str, value: object) -> object:
     if not isinstance(value, str):
         raise StudyError(f"{name}: expected a string, got {value!r}")
     choices = {"scenario": SCENARIOS, "method": METHODS, "floor.kind": FLOORS, "plant.preset": PRESETS}.get(name)
+    choices = DESIGNS if name == "design" else choices
     if choices is not None and value not in choices:
         raise StudyError(f"{name}: must be one of {', '.join(choices)}, got {value!r}")
     return value
