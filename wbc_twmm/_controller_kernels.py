@@ -141,7 +141,8 @@ OUT = 260
 LO = 264
 HI = 268
 EXPECTED = 272
-SIZE = 284
+QP_SHORTCUT = 284
+SIZE = 285
 """Length of the buffer B."""
 _SIZES = {
     "ARM_ALPHA": 3,
@@ -239,6 +240,7 @@ _SIZES = {
     "LO": 4,
     "HI": 4,
     "EXPECTED": 12,
+    "QP_SHORTCUT": 1,
 }
 # Index array ix.
 I_Q_COLS, I_V_COLS, I_Q_ARM, I_V_ARM, I_RRC_Q, I_RRC_V, I_TO_STACK, I_COG_ROWS = 0, 4, 8, 11, 14, 18, 22, 26
@@ -382,7 +384,9 @@ def back(com, origin, jac_com, jac_origin, drift, B, ix, q, v):
             B[HI + 1 + i] = B[REACH + i] - shift
     if not solved:
         return DAMPED
-    if method == METHOD_QP:
+    if method == METHOD_QP:  # eq 31's answer is the QP's when no bound binds (TaskStack's shortcut, if allowed)
+        if B[QP_SHORTCUT] == 0.0:
+            return BOUND_ACTIVE
         for k in range(4):
             if not (B[LO + k] <= qdd[k] <= B[HI + k]):
                 return BOUND_ACTIVE

@@ -70,13 +70,12 @@ def _restart(state, c, value, speed):
 def _encoder_stale(state, limits, c, acceleration, current, period):
     """One more tick without a count: whether the encoder is stale (the rules: watchdog.py).
 
-    Stale if the commanded motion must have crossed a step. A tick whose command saturated the motor's current
-    restarts the window: its acceleration was not realised, so it is no evidence.
+    Stale if the commanded motion must have crossed a step. A tick whose command saturated the motor's current adds
+    no commanded acceleration: it was not realised.
     """
     s, p = c * FIELDS, LIMITS_HEADER + c * LIMIT_FIELDS
     if abs(current) >= limits[p + CURRENT_LIMIT]:
-        _restart(state, c, state[s + LAST], 0.0)
-        return False
+        acceleration = 0.0
     state[s + ELAPSED] += period
     state[s + SPEED] += acceleration * period  # v̂₀ + ∫a: the speed expected since the count changed
     state[s + SHIFT] += state[s + SPEED] * period  # v̂₀·T + ∫∫a
@@ -86,7 +85,7 @@ def _encoder_stale(state, limits, c, acceleration, current, period):
         limits[p + MARGIN] * limits[p + RESOLUTION]
         + limits[p + SPEED_TOLERANCE] * state[s + ELAPSED]
         + limits[p + ACCELERATION_FRACTION] * state[s + SHIFT_ABS]
-        + 0.5 * limits[p + UNCOMMANDED] * state[s + ELAPSED] * state[s + ELAPSED]
+        + limits[p + UNCOMMANDED] * state[s + ELAPSED]
     )
     return abs(state[s + SHIFT]) > allowed
 

@@ -184,7 +184,9 @@ class WholeBodyController:
             eps_abs=QP_TOLERANCE,
             max_iter=QP_MAX_ITER,
         )
-        self.watchdog = StaleSensorWatchdog(robot, self._wheel_inertia, sensors, ts, g.differentiator_cutoff, watchdog)
+        self.watchdog = StaleSensorWatchdog(
+            robot, self._wheel_inertia, sensors, ts, g.differentiator_cutoff, g.dob_cutoff, watchdog
+        )
         self._q = pin.neutral(model)
         self._v = np.zeros(model.nv)
         self._model, self._nle_data, self._jac_data = model, model.createData(), model.createData()
@@ -195,6 +197,13 @@ class WholeBodyController:
         self._ticks = 0
         self._status = Status.SOLVED.value
         self._last: tuple[int, ControllerState | None] = (0, None)
+        k = self._k
+        self._state_slices = (  # ControllerState's fields in the buffer
+            *(k.block(name) for name in ("COG_POS", "COG_X_CMD")),
+            slice(k.TAU_REAC, k.TAU_REAC + 3),
+            k.block("QDD"),
+            np.array([k.WHEEL_ACC, k.X_CMD, k.X_WHEEL]),
+        )
 
     def _build_buffer(self, robot: TwmmRobot, model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
         """The fused tick's parameter/state/work buffer and index array (layout: :mod:`._controller_kernels`)."""
@@ -305,6 +314,8 @@ class WholeBodyController:
         data = self._jac_data
         jac = pin.jacobianSubtreeCenterOfMass(model, data, q, self._body)
         origin_jac = pin.getJointJacobian(model, data, self._body, pin.LOCAL_WORLD_ALIGNED)
+        if self._limits is not None:
+            B[k.QP_SHORTCUT] = self._stack._qp_shortcut  # the stack's own option: solve every tick when it is off
         drift = self._no_drift
         if self.method == "nullspace":  # eq 28's J̇·v (the paper's eq 31 leaves it out)
             self._config.update(q, v)
@@ -337,16 +348,11 @@ class WholeBodyController:
         """What the last tick computed (``None`` before the first); built when read, a snapshot."""
         tick, state = self._last
         if tick != self._ticks:
-            k, B = self._k, self._buffer
+            B = self._buffer
+            cog, command, tau, qdd, scalars = self._state_slices
+            wheel_acc, x_cmd, x_wheel = B[scalars].tolist()
             state = ControllerState(
-                cog_measured=B[k.block("COG_POS")].copy(),
-                cog_command=B[k.block("COG_X_CMD")].copy(),
-                tau_reac=B[k.TAU_REAC : k.TAU_REAC + 3].copy(),
-                qdd_ref=B[k.block("QDD")].copy(),
-                wheel_acc_ref=float(B[k.WHEEL_ACC]),
-                x_cmd=float(B[k.X_CMD]),
-                x_wheel=float(B[k.X_WHEEL]),
-                stack_status=self._status,
+                B[cog].copy(), B[command].copy(), B[tau].copy(), B[qdd].copy(), wheel_acc, x_cmd, x_wheel, self._status
             )
             self._last = (self._ticks, state)
         return state

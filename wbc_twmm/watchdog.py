@@ -11,20 +11,24 @@ the whole measurement: 0.19 s, the wheel encoder 0.25 s, the gyro 0.66 s, the ar
   alone proves nothing. But every motor is acceleration-controlled: its DOB makes it follow the commanded
   acceleration a (eq 21-23), so since the count last changed the motor has moved by
   D = v̂₀·T + ∫∫a dt (v̂₀: the controller's rate estimate when the count changed, T the time since). The count
-  stays put only while the true motion stays within a step, so the channel is stale when
-  |D| > m·r + δv·T + ε·∫∫|a| dt, with m = 2 steps, δv = β·r the pseudo-differentiator's error for one count
-  (β = 2g/(2 + gTs), the estimate's jump at a count), and ε = 0.5 of the commanded motion allowed as tracking
-  error (saturation, the DOB's lag). A joint at rest (a ≈ 0 on average) never trips it; a frozen encoder under
-  the controller's own correction does, since the controller keeps commanding the motion it does not see.
-  The wheel motor's command is the absolute wheel acceleration θ̈w_ref, which its DOB (on the motor's own,
-  relative angle) imposes on the encoder's angle.
+  stays put only while the true motion stays within a step, so a count is overdue when
+  |D| > m·r + (δv + ΔT/(Mn·g_dis))·T + ε·∫∫|a| dt, with m = 2 steps; δv = 1.5·β·r the pseudo-differentiator's
+  quantisation error at a count (β·r/(1 − α), β = 2g/(2 + gTs), α = (2 − gTs)/(2 + gTs) ≥ 1/3); ΔT = 0.75 N·m a
+  step of load the DOB has not yet taken out, which speeds the motor up by at most ΔT/(Mn·g_dis); and ε = 0.5
+  of the commanded motion allowed as tracking error. A tick whose command saturated the motor's current adds no
+  acceleration (it was not realised). The encoder is stale when a count is overdue for 20 ticks in a row. A
+  joint at rest (a ≈ 0, v̂₀ → 0) never trips it. The wheel motor's command is the absolute wheel acceleration
+  θ̈w_ref, which its DOB (on the motor's own, relative angle) imposes on the encoder's angle. What it cannot
+  see: an encoder frozen at a quiet moment, while the controller, blind to the joint's motion, commands none
+  (``docs/controller.md``).
 - **inclinometer and gyro** (unquantised in :class:`~wbc_twmm.plant.SensorParams`; noise optional): the body of a
   balancing robot is never exactly still, and noise makes every sample differ, so a reading bit-for-bit equal
   to the previous one for ``hold_ticks`` ticks (5 ms) is stale.
 - **currents** (noise σ): the measured current is the command of the previous tick (what the amplifier delivers)
   plus noise. A reading repeated bit-for-bit while the command that acted differs from it by more than 4σ (plus
-  1e-12 A), other than as a saturated amplifier would (a command beyond the reading on the same side: the plant's
-  true current limit may be below the nominal one), for ``current_hold_ticks`` (5) ticks is stale.
+  1e-12 A), other than as a saturated amplifier would (a command beyond the reading on the same side, the reading
+  at least half the nominal limit: the plant's true limit may differ), for ``current_hold_ticks`` (5) ticks is
+  stale.
 
 The watchdog arms at the first advance of the timestamp after construction or after
 :meth:`StaleSensorWatchdog.disarm` (the controller disarms it on ``load_state_vector``): the closed-loop
@@ -77,8 +81,8 @@ class WatchdogSettings:
         encoder_margin_steps: m, encoder steps the true motion may stay within without a count.
         encoder_overdue_ticks: ticks in a row a count must be overdue before the encoder is stale.
         acceleration_fraction: ε, the fraction of the commanded motion allowed as tracking error.
-        uncommanded_torque: the load change [N·m] the DOB may leave unobserved: it may accelerate a motor by that
-            much over Mn without a command (2.5% of an arm motor's 30 N·m peak).
+        uncommanded_torque: a step of load [N·m] the DOB has not yet taken out: it speeds a motor up by at most
+            ΔT/(Mn·g_dis) without a command (2.5% of an arm motor's 30 N·m peak).
         current_noise_sigmas: the current's tolerance in standard deviations of its noise.
     """
 
@@ -117,6 +121,7 @@ class StaleSensorWatchdog:
         sensors: the sensor model (encoder steps, noise) the thresholds are designed from.
         period: the control period Ts [s].
         differentiator_cutoff: g of the controller's pseudo-differentiators [rad/s].
+        dob_cutoff: g_dis of the controller's DOBs [rad/s].
         settings: the margins.
     """
 
@@ -127,6 +132,7 @@ class StaleSensorWatchdog:
         sensors: SensorParams | None = None,
         period: float = 1e-3,
         differentiator_cutoff: float = 1000.0,
+        dob_cutoff: float = 500.0,
         settings: WatchdogSettings | None = None,
     ) -> None:
         from . import _watchdog_kernels as k
@@ -139,7 +145,11 @@ class StaleSensorWatchdog:
         limits[k.ENABLED], limits[k.PERIOD] = 1.0, period
         beta = 2.0 * differentiator_cutoff / (2.0 + differentiator_cutoff * period)
         arm = robot.params.arm
-        reach = [st.uncommanded_torque / a.rotor_inertia for a in arm] + [st.uncommanded_torque / wheel_inertia]
+        # An unobserved step of load ΔT moves a DOB-controlled motor at most ΔT/(Mn·g_dis) faster than commanded
+        # (the DOB takes it out within 1/g_dis): a speed tolerance [rad/s].
+        g_dis = dob_cutoff
+        reach = [st.uncommanded_torque / (a.rotor_inertia * g_dis) for a in arm]
+        reach.append(st.uncommanded_torque / (wheel_inertia * g_dis))
         w = robot.params.wheel_motor
         saturation = [0.5 * a.current_limit for a in robot.params.arm] + [0.5 * w.current_limit]
         for c in range(k.N_CHANNELS):

@@ -1,0 +1,178 @@
+"""The stale-sensor watchdog: every frozen channel stops the run before the robot falls; no false alarm."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wbc_twmm import DriveProfile, Plant, SensorParams, WholeBodyController, load_robot
+from wbc_twmm.controller import SensorFault
+from wbc_twmm.simulation import simulate
+from wbc_twmm.terrain import rough_floor
+from wbc_twmm.watchdog import CHANNELS, FREEZABLE, StaleSensorWatchdog, WatchdogSettings, freeze
+
+FREEZE_AT = 2.0
+"""When the channel freezes [s]: one second into the drive."""
+
+
+def _run(channel: str | None, duration: float, *, watchdog: bool = True, sensors: SensorParams | None = None):
+    plant = Plant(load_robot(), terrain=rough_floor(), sensors=sensors)
+    if channel is not None:
+        freeze(plant, channel, FREEZE_AT)
+    controller = WholeBodyController(load_robot(), drive=DriveProfile(), sensors=sensors)
+    controller.watchdog.enabled = watchdog
+    return simulate(plant, controller, duration)
+
+
+_QUIET_FREEZE = pytest.mark.xfail(
+    strict=True,
+    reason="frozen at a quiet moment, an encoder looks like a joint at rest under a changing load (controller.md)",
+)
+
+
+# The channels whose freeze makes the robot fall within 3 s (the others leave it standing or spinning an arm, still a
+# fault: they are detected too, see the next test).
+@pytest.mark.parametrize("channel", ["measurement", "wheel encoder", "gyro", "arm3 encoder"])
+def test_a_frozen_channel_that_makes_the_robot_fall_is_detected_first(channel):
+    fell = _run(channel, FREEZE_AT + 3.0, watchdog=False)
+    assert fell.status == "fell"
+    fall_time = fell.arrays["t"][-1]
+    log = _run(channel, FREEZE_AT + 3.0)
+    assert log.status == "sensor_fault"
+    name = "t" if channel == "measurement" else channel
+    assert f"channel {name} " in log.metadata["status_detail"]
+    assert FREEZE_AT <= log.arrays["t"][-1] < fall_time
+
+
+@pytest.mark.parametrize(
+    "channel",
+    [
+        pytest.param(c, marks=_QUIET_FREEZE) if c in ("arm1 encoder", "arm2 encoder") else c
+        for c in FREEZABLE
+        if c not in ("measurement", "wheel encoder", "gyro")
+    ],
+)
+def test_every_frozen_channel_is_named_in_the_fault(channel):
+    log = _run(channel, FREEZE_AT + 2.0)
+    assert log.status == "sensor_fault", log.metadata["status_detail"]
+    assert f"channel {channel} " in log.metadata["status_detail"]
+    assert abs(log.arrays["theta_body"]).max() < 0.3  # stopped well before a fall
+
+
+def test_no_false_alarm_driving_over_the_rough_floor_with_noise_and_bias():
+    noisy = SensorParams(
+        body_angle_noise=1e-3, body_angle_bias=2e-3, body_rate_noise=5e-3, body_rate_bias=3e-3, current_noise=0.01
+    )
+    assert _run(None, 16.0, sensors=noisy).status == "completed"
+
+
+def test_no_false_alarm_standing_still_for_a_minute_with_quantised_encoders():
+    plant = Plant(load_robot())  # default sensors: quantised encoders, no noise
+    controller = WholeBodyController(load_robot())
+    log = simulate(plant, controller, 60.0)
+    assert log.status == "completed", log.metadata["status_detail"]
+    # The encoders did repeat their counts (a joint at rest), so the test is one of the encoder rule's tolerance.
+    motors = log.arrays["q_motor"]
+    assert np.mean(np.diff(np.round(motors / SensorParams().motor_encoder_resolution), axis=0) == 0) > 0.5
+
+
+def _measurement(t: float, currents=(0.5, 0.5, 0.5), wheel_current: float = 1.0, gyro: float | None = None):
+    plant_m = Plant(load_robot()).measure()
+    return dataclasses.replace(
+        plant_m,
+        t=t,
+        arm_currents=np.array(currents, dtype=float),
+        wheel_current=wheel_current,
+        body_rate=np.sin(t) if gyro is None else gyro,
+        body_angle=0.01 * np.cos(t),
+    )
+
+
+def _at_rest() -> np.ndarray:
+    """The controller's previous tick as the watchdog reads it: no acceleration, no rate, the measured currents."""
+    expected = np.zeros(12)
+    expected[8:11], expected[11] = 0.5, 1.0
+    return expected
+
+
+def _watchdog() -> StaleSensorWatchdog:
+    robot = load_robot()
+    return StaleSensorWatchdog(robot, wheel_inertia=0.1)
+
+
+def test_a_repeated_or_earlier_timestamp_is_stale_at_once():
+    dog = _watchdog()
+    dog.check(_measurement(0.000), _at_rest())
+    dog.check(_measurement(0.001), _at_rest())  # armed: time advanced
+    with pytest.raises(SensorFault, match="channel t "):
+        dog.check(_measurement(0.001), _at_rest())
+    dog = _watchdog()
+    dog.check(_measurement(0.000), _at_rest())
+    dog.check(_measurement(0.001), _at_rest())
+    with pytest.raises(SensorFault, match="channel t "):
+        dog.check(_measurement(0.0005), _at_rest())
+
+
+def test_the_watchdog_arms_only_once_time_advances_and_forgets_on_disarm():
+    dog = _watchdog()
+    frozen = _measurement(0.0)
+    for _ in range(200):  # the certificate's settling on one frozen measurement
+        dog.check(frozen, _at_rest())
+    dog.check(_measurement(0.001), _at_rest())
+    dog.disarm()
+    dog.check(_measurement(0.001), _at_rest())  # a reload: the same time again is no fault
+
+
+def test_encoders_at_rest_may_hold_their_count_but_not_while_moving():
+    dog = _watchdog()
+    expected = _at_rest()  # the controller commands nothing and estimates no motion
+    for k in range(5000):
+        dog.check(_measurement(k * 1e-3), expected)  # every encoder holds its count for 5 s: a joint at rest
+    moving = expected.copy()
+    moving[4:8] = 0.05  # the controller estimated 0.05 rad/s on every joint when the counts stopped
+    dog = _watchdog()
+    dog.check(_measurement(0.0), moving)
+    dog.check(_measurement(0.001), moving)
+    with pytest.raises(SensorFault, match="channel arm1 encoder "):
+        for k in range(2, 100):
+            dog.check(_measurement(k * 1e-3), moving)
+
+
+def test_a_saturated_current_may_repeat_but_not_one_whose_command_moved():
+    dog = _watchdog()
+    held = (10.0, 10.0, 10.0)  # at the arm's current limit
+    beyond = np.zeros(12)
+    beyond[8:11], beyond[11] = 12.0, 1.0  # commands beyond the limit: the amplifier saturates
+    for k in range(50):
+        dog.check(_measurement(k * 1e-3, held), beyond)
+    inside = beyond.copy()
+    inside[8] = 9.0  # a command below the reading: a saturated amplifier would follow it
+    with pytest.raises(SensorFault, match="channel arm1 current "):
+        for k in range(50, 100):
+            dog.check(_measurement(k * 1e-3, held), inside)
+
+
+def test_a_bit_identical_gyro_is_stale_after_the_hold_ticks():
+    dog = _watchdog()
+    with pytest.raises(SensorFault, match="channel gyro "):
+        for k in range(WatchdogSettings().hold_ticks + 2):
+            dog.check(_measurement(k * 1e-3, gyro=0.1), _at_rest())
+
+
+def test_disabled_watchdog_and_bad_input():
+    dog = _watchdog()
+    dog.enabled = False
+    for _ in range(3):
+        dog.check(_measurement(0.0))
+    assert not dog.enabled
+    with pytest.raises(ValueError, match="channel"):
+        freeze(Plant(load_robot()), "compass", 1.0)
+    with pytest.raises(ValueError, match="at"):
+        freeze(Plant(load_robot()), "gyro", float("nan"))
+    with pytest.raises(ValueError, match="hold_ticks"):
+        WatchdogSettings(hold_ticks=0)
+    with pytest.raises(ValueError, match="uncommanded_torque"):
+        WatchdogSettings(uncommanded_torque=-1.0)
+    assert len(CHANNELS) == 11
