@@ -9,7 +9,6 @@ every other URDF found in the robots folder, named after its file (e.g. ``"ur10_
 
 from __future__ import annotations
 
-import importlib.metadata
 import re
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -98,6 +97,8 @@ def example_robot_data_share() -> Path:
     Raises:
         FileNotFoundError: example-robot-data is not installed.
     """
+    import importlib.metadata  # here, not at import time: it costs about 0.1 s (issue 14, import hygiene)
+
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError as err:
