@@ -102,7 +102,8 @@ def test_soles_hold_and_forces_balance_the_floating_base(romeo, method):
     if method != "qp-weighted":  # the weighted QP trades the COM against the posture: no priority claimed
         assert com_residual(model, q, v, sol.qdd, com) < 1e-8  # strict priority: the primary is met
     if method in ("qp", "qp-weighted"):
-        assert sol.status is (Status.SOLVED if method == "qp" else Status.DEGRADED), sol.message
+        # qp-weighted reaches the weighted least squares under the contacts (no bound binds): solved, not damped
+        assert sol.status is Status.SOLVED, sol.message
         weight = pin.computeTotalMass(model) * 9.81
         for c in soles:
             assert cone_violation(c, sol.contact_variables[c.name]) < 1e-9 * weight

@@ -44,7 +44,7 @@ from .tasks.contacts import Contact
 from .tasks.joints import JointSubset, as_subset
 from .tasks.limits import Dynamics, JointLimits
 from .tasks.linalg import weighted_pinv
-from .tasks.solvers import DEFAULT_SOLVER, check_solver, make_qp
+from .tasks.solvers import DEFAULT_SOLVER, check_solver, eliminate, make_qp
 
 METHODS = ("nullspace", "paper", "qp", "qp-paper", "qp-weighted")
 """The solution methods a :class:`TaskStack` offers."""
@@ -866,8 +866,7 @@ class TaskStack:
         if weighted:  # qp-weighted: compare with the unbounded, undamped weighted least squares
             A_all = np.vstack([lv.A for lv in self.levels])
             b_all = np.concatenate([lv.b for lv in self.levels])
-            free_x = np.linalg.lstsq(A_all, b_all, rcond=None)[0]
-            targets = [free_x] * len(self.levels)
+            targets = [self._weighted_reference(A_all, b_all, hard)] * len(self.levels)
         lost = []
         for k, level in enumerate(self.levels):
             res = level.residual(z[:n])
@@ -902,6 +901,25 @@ class TaskStack:
             notes.append(f"bounds active ({'; '.join(active)}): " + ", ".join(lost))
         elif weighted:
             notes.append(f"damped (λ = {lam:.3g}, the request exceeds ε·max_step or σ is small): " + ", ".join(lost))
+
+    def _weighted_reference(self, A: np.ndarray, b: np.ndarray, hard: _Hard) -> np.ndarray:
+        """q̈ of the undamped least squares min ‖A·q̈ − b‖ under the equalities every level keeps, without bounds.
+
+        The equalities are the passive dynamics, the active contacts' accelerations and the inactive contacts' zero
+        forces: without them a floating base would "meet" the tasks by floating, and every tick of a stack with
+        contacts would read as damped.
+        """
+        n, nz = self.n, self.n + self._nf
+        rows, values = ([hard.E], [hard.e]) if hard.E is not None else ([], [])
+        if hard.lb is not None and (hard.lb == hard.ub).any():
+            fixed = np.flatnonzero(hard.lb == hard.ub)
+            rows.append(np.eye(nz)[fixed])
+            values.append(hard.lb[fixed])
+        if not rows:
+            return np.linalg.lstsq(A, b, rcond=None)[0]
+        z0, Z = eliminate(np.vstack(rows), np.concatenate(values), nz)
+        u = np.linalg.lstsq(A @ Z[:n], b - A @ z0[:n], rcond=None)[0]
+        return z0[:n] + Z[:n] @ u
 
     def _analytic_is_optimal(self, dyn, x: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool:
         """Whether the strict-priority solution ``x`` is the hierarchical QP's solution (see :meth:`_qp_solve`)."""

@@ -21,7 +21,7 @@ def finite_vector(field: str, value: object, size: int) -> np.ndarray:
             raise ValueError(f"{field} must have shape ({size},), got shape {arr.shape}")
     # One dot product instead of isfinite().all(): NaN and inf propagate (a norm beyond 1e154 is refused too).
     if not math.isfinite(arr.dot(arr)):
-        raise ValueError(f"{field} must be finite, got {arr}")
+        raise ValueError(f"{field} must be finite, got {one_line(arr)}")
     return arr
 
 
@@ -36,7 +36,7 @@ def gain_vector(field: str, value: object, size: int) -> np.ndarray:
         arr = np.full(size, float(arr))
     arr = finite_vector(field, arr, size)
     if (arr < 0.0).any():
-        raise ValueError(f"{field} must be non-negative, got {arr}")
+        raise ValueError(f"{field} must be non-negative, got {one_line(arr)}")
     return arr
 
 
@@ -53,3 +53,8 @@ def positive(field: str, value: object) -> float:
     if not (np.isfinite(x) and x > 0.0):
         raise ValueError(f"{field} must be a positive finite number, got {value!r}")
     return x
+
+
+def one_line(arr: np.ndarray) -> str:
+    """The array on one line (numpy wraps a long array's repr at 75 characters), at most 12 entries shown."""
+    return np.array2string(arr, max_line_width=10**9, threshold=12, edgeitems=3)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .checks import positive
+from .checks import one_line, positive
 from .joints import JointSubset, as_subset
 
 ArrayLike = float | Sequence[float] | np.ndarray
@@ -29,7 +29,7 @@ def _broadcast(field: str, value: ArrayLike | None, size: int, default: float) -
     if arr.shape != (size,):
         raise ValueError(f"{field} must be a scalar or have shape ({size},), got shape {arr.shape}")
     if np.isnan(arr).any():
-        raise ValueError(f"{field} must not contain NaN, got {arr}")
+        raise ValueError(f"{field} must not contain NaN, got {one_line(arr)}")
     return arr
 
 

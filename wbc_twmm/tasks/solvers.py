@@ -70,7 +70,14 @@ class QpsolversQP:
         self.iterations = 0
         self._options: dict[str, object] = {}
         if solver == "osqp":
-            self._options = {"eps_abs": eps_abs, "eps_rel": 0.0, "max_iter": 50 * max_iter, "polish": True}
+            # verbose=False: OSQP otherwise prints "Polishing not needed ..." on stdout at every solve.
+            self._options = {
+                "eps_abs": eps_abs,
+                "eps_rel": 0.0,
+                "max_iter": 50 * max_iter,
+                "polishing": True,
+                "verbose": False,
+            }
         elif solver == "proxqp":
             self._options = {"eps_abs": eps_abs, "eps_rel": 0.0, "max_iter": max_iter}
 
@@ -128,7 +135,7 @@ class QpsolversQP:
     def _solve_eliminated(self, H, g, eq_rows, eq_vals, G, h, n: int) -> tuple[np.ndarray, bool, str]:
         x0, Z = np.zeros(n), None
         if eq_rows:
-            x0, Z = _eliminate(np.vstack(eq_rows), np.concatenate(eq_vals), n)
+            x0, Z = eliminate(np.vstack(eq_rows), np.concatenate(eq_vals), n)
             if Z.shape[1] == 0:
                 ok = G is None or bool(np.all(G @ x0 <= h + 1e-9 * (1.0 + np.abs(h))))
                 return x0, ok, f"{self.solver}: fixed by the equalities" + ("" if ok else ", outside the bounds")
@@ -137,7 +144,13 @@ class QpsolversQP:
             P, q = Z.T @ H @ Z, Z.T @ (H @ x0 + g)
             if G is not None:
                 G, h = G @ Z, h - G @ x0
-        problem = self._qpsolvers.Problem(0.5 * (P + P.T), q, G, h)
+        P = 0.5 * (P + P.T)
+        if self.solver == "osqp":  # OSQP takes CSC matrices (qpsolvers warns on every solve when given dense ones)
+            import scipy.sparse
+
+            P = scipy.sparse.csc_matrix(P)
+            G = None if G is None else scipy.sparse.csc_matrix(G)
+        problem = self._qpsolvers.Problem(P, q, G, h)
         try:
             solution = self._qpsolvers.solve_problem(problem, solver=self.solver, **self._options)
         except Exception as err:  # a back-end's own failure (e.g. quadprog's "constraints are inconsistent")
@@ -148,7 +161,7 @@ class QpsolversQP:
         return (u if Z is None else x0 + Z @ u), True, f"{self.solver}: solved"
 
 
-def _eliminate(A: np.ndarray, b: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def eliminate(A: np.ndarray, b: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(x₀, Z): the least-norm solution of A·x = b and an orthonormal basis of A's null space.
 
     Rows whose singular value is below 1e-10·σ_max count as dependent.

@@ -1,0 +1,95 @@
+"""Regressions found by probing the task library as a new user would, on robots the other tests do not use.
+
+icub (humanoid, two soles), anymal (quadruped, free flyer), kinova (arm with continuous joints). Each test failed
+before its fix; the physics is recomputed with Pinocchio, not read from the stack's buffers.
+"""
+
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbc_twmm.stack import Status, TaskStack
+from wbc_twmm.tasks import (
+    CoMTask,
+    Configuration,
+    Dynamics,
+    PlaneContact,
+    PostureTask,
+    installed_solvers,
+    load_example_robot,
+)
+from wbc_twmm.tasks.solvers import make_qp
+
+ICUB_SOLES = ("l_sole", "r_sole")
+
+
+@pytest.fixture(scope="module")
+def icub():
+    return load_example_robot("icub")
+
+
+def test_a_long_bad_vector_is_named_on_one_line():
+    """A NaN configuration of an 18-dof robot: numpy's repr wrapped the message over two lines."""
+    model = load_example_robot("anymal").model
+    with pytest.raises(ValueError, match="^q must be finite") as err:
+        Configuration(model, np.full(model.nq, np.nan))
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.skipif("osqp" not in installed_solvers(), reason="osqp not installed")
+def test_osqp_gets_sparse_matrices():
+    """qpsolvers warned (SparseConversionWarning) at every OSQP solve: it was given dense matrices.
+
+    OSQP 1.x still prints "Polishing not needed ..." on stdout whatever ``verbose`` says (osqp/osqp#785, open).
+    """
+    qp = make_qp("osqp", 3, 1, 0, True, 1e-10, 1000)
+    H, g = np.eye(3), np.array([0.3, -0.6, 0.15])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        x, ok, _ = qp.solve(H, g, np.ones((1, 3)), np.zeros(1), None, None, None, -np.ones(3), np.ones(3))
+    assert ok and not [w for w in caught if "Sparse" in type(w.message).__name__ or "sparse" in str(w.message)]
+    # min ½|x|² + g·x s.t. Σx = 0 (|x| ≤ 1 does not bind): x = mean(g) − g
+    assert np.allclose(x, g.mean() - g, atol=1e-6)
+
+
+def test_importing_the_tasks_does_not_read_package_metadata():
+    """importlib.metadata (about 0.1 s) was imported by wbc_twmm.tasks.robots at import time (issue 14, item 6)."""
+    code = "import sys, wbc_twmm.tasks, wbc_twmm.stack; print('importlib.metadata' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+def test_weighted_qp_on_two_soles_is_solved_not_falsely_damped(icub):
+    """qp-weighted with contacts said "damped" every tick: it compared with a least squares that floats the base.
+
+    The reference is now the least squares under the contact and passive-dynamics equalities; on a well-posed
+    stance the weighted QP reaches it (status solved), and the soles and the equation of motion still hold.
+    """
+    model = icub.model
+    data = model.createData()
+    q, v = icub.q0.copy(), np.zeros(model.nv)
+    com = CoMTask(model, kp=100.0, kd=20.0)
+    com.set_target(pin.centerOfMass(model, data, q) + [0.0, 0.05, -0.03])
+    posture = PostureTask(model, kp=10.0, kd=6.0)
+    posture.set_target(q[7:])
+    soles = [PlaneContact(model, f, length=0.10, width=0.05, mu=0.5) for f in ICUB_SOLES]
+    tau_max = model.effortLimit[6:]
+    dyn = Dynamics(actuated=icub.actuated_joints, tau_max=tau_max, passive=("root_joint",))
+    stack = TaskStack(model, [com, posture], method="qp-weighted", dynamics=dyn, contacts=soles)
+    sol = stack.solve(Configuration(model, q, v))
+    assert sol.status is Status.SOLVED, sol.message
+    pin.forwardKinematics(model, data, q, v, sol.qdd)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    gap = pin.rnea(model, data, q, v, sol.qdd)
+    gap[6:] -= sol.tau
+    for c in soles:
+        acc = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
+        assert np.abs(acc).max() < 1e-6
+        gap -= pin.getFrameJacobian(model, data, c.frame_id, pin.LOCAL).T @ sol.forces[c.name]
+    assert np.abs(gap).max() < 1e-6
+    assert np.all(np.abs(sol.tau) <= tau_max + 1e-9)
