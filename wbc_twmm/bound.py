@@ -201,14 +201,13 @@ def high_pass_filter(period: float, cutoff: float = 1.0) -> tuple[np.ndarray, np
 
 @dataclass(frozen=True)
 class EdgeSystem:
-    """The plant with the edge's shaping state and the output filter: x_a = [x_plant, y, filter (x), filter (z)].
+    """A linear system with the edge's shaping state and the output filter: x_a = [x, y, filter (x), filter (z)].
 
     Attributes:
-        A, B: augmented dynamics and current input.
+        A, B: augmented dynamics and current input (B has no columns for a closed loop).
         Cz: rows of the filtered G_x and G_z error (the outputs the bound is about).
-        Dz: their direct dependence on the plant state is folded into Cz; kept for clarity (zero).
         x0: the augmented state right after the edge (module docstring, step 2).
-        n_plant: size of the plant part.
+        n_plant: size of x.
     """
 
     A: np.ndarray
@@ -218,36 +217,55 @@ class EdgeSystem:
     n_plant: int
 
 
-def edge_system(model: PlantModel, robot: TwmmRobot, edge: Edge = Edge(), parts: str = "both") -> EdgeSystem:
-    """Assemble :class:`EdgeSystem` for an edge; ``parts``: ``"both"``, ``"force"`` (the push) or ``"floor"``."""
+def _edge_inputs(robot: TwmmRobot, edge: Edge, parts: str) -> tuple[float, float, float]:
+    """(τ [s], the force on the axle per unit shaping state [N], the rise h [m]) of ``parts`` of the edge."""
     if parts not in ("both", "force", "floor"):
         raise ValueError(f"parts must be 'both', 'force' or 'floor', got {parts!r}")
-    n = model.A.shape[0]
-    p = robot.params
-    tau = edge.time_constant(p.wheel_radius)
-    decay = math.exp(-model.period / tau)
-    push = -edge.impulse(robot.total_mass, p.gravity) / tau if parts != "floor" else 0.0
-    rise = edge.height if parts != "force" else 0.0
-    fa, fb, fc, fd = high_pass_filter(model.period)
+    tau = edge.time_constant(robot.params.wheel_radius)
+    push = -edge.impulse(robot.total_mass, robot.params.gravity) / tau if parts != "floor" else 0.0
+    return tau, push, edge.height if parts != "force" else 0.0
+
+
+def _augment(
+    A: np.ndarray,
+    B: np.ndarray,
+    disturbance: np.ndarray,
+    C: np.ndarray,
+    base_z: int,
+    edge: tuple[float, float, float],
+    period: float,
+) -> EdgeSystem:
+    """Append the shaping state (entering through ``disturbance``, decaying as e^(−Ts/τ)) and the filters on C·x."""
+    tau, _, rise = edge
+    n = A.shape[0]
+    fa, fb, fc, fd = high_pass_filter(period)
     nf = fa.shape[0]
     size = n + 1 + 2 * nf
-    A = np.zeros((size, size))
-    A[:n, :n] = model.A
-    A[:n, n] = push * model.E_force - rise * model.E_floor  # F_x = push·y, floor deviation = −h·y
-    A[n, n] = decay
+    augmented = np.zeros((size, size))
+    augmented[:n, :n] = A
+    augmented[:n, n] = disturbance
+    augmented[n, n] = math.exp(-period / tau)
     Cz = np.zeros((2, size))
     for axis in range(2):
         rows = slice(n + 1 + axis * nf, n + 1 + (axis + 1) * nf)
-        A[rows, rows] = fa
-        A[rows, :n] = fb @ model.C[axis : axis + 1]
+        augmented[rows, rows] = fa
+        augmented[rows, :n] = fb @ C[axis : axis + 1]
         Cz[axis, rows] = fc[0]
-        Cz[axis, :n] = fd[0, 0] * model.C[axis]
-    B = np.zeros((size, 4))
-    B[:n] = model.B
+        Cz[axis, :n] = fd[0, 0] * C[axis]
+    inputs = np.zeros((size, B.shape[1]))
+    inputs[:n] = B
     x0 = np.zeros(size)
     x0[n] = 1.0
-    x0[model.base_z] = -rise
-    return EdgeSystem(A, B, Cz, x0, n)
+    x0[base_z] = -rise  # in deviations from the equilibrium on top of the plate the wheel starts h too low
+    return EdgeSystem(augmented, inputs, Cz, x0, n)
+
+
+def edge_system(model: PlantModel, robot: TwmmRobot, edge: Edge = Edge(), parts: str = "both") -> EdgeSystem:
+    """The plant model under an edge; ``parts``: ``"both"``, ``"force"`` (the push) or ``"floor"`` (the rise)."""
+    inputs = _edge_inputs(robot, edge, parts)
+    _, push, rise = inputs
+    disturbance = push * model.E_force - rise * model.E_floor  # F_x = push·y, floor deviation = −h·y
+    return _augment(model.A, model.B, disturbance, model.C, model.base_z, inputs, model.period)
 
 
 def optimal_cost(
@@ -270,9 +288,9 @@ def optimal_cost(
 
 def response(system: EdgeSystem, A_closed: np.ndarray, ticks: int = 20000) -> np.ndarray:
     """The filtered COG error (G_x, G_z) [m] of a closed loop x[k+1] = A_closed·x[k] from the edge, per tick."""
-    x = system.x0.copy() if A_closed.shape[0] == system.A.shape[0] else None
-    if x is None:
-        raise ValueError("A_closed must be over the augmented state of the system")
+    if A_closed.shape != system.A.shape:
+        raise ValueError(f"A_closed must have the augmented system's shape {system.A.shape}, got {A_closed.shape}")
+    x = system.x0.copy()
     out = np.empty((ticks, 2))
     for k in range(ticks):
         out[k] = system.Cz @ x
@@ -343,33 +361,16 @@ def closed_loop_cost(
     # The closed loop without the robot's position along the floor (nothing depends on it; the wheel angle stays:
     # the controller's odometry reads it).
     keep = np.setdiff1d(np.arange(x.size), [robot.joints["base_x"].idx_q])
-    n = keep.size
     plant_rows = np.searchsorted(keep, model.keep)  # where the plant model's states sit in the closed loop's
-    p = robot.params
-    tau = edge.time_constant(p.wheel_radius)
-    push = -edge.impulse(robot.total_mass, p.gravity) / tau if parts != "floor" else 0.0
-    rise = edge.height if parts != "force" else 0.0
-    fa, fb, fc, fd = high_pass_filter(period)
-    nf = fa.shape[0]
-    size = n + 1 + 2 * nf
-    A = np.zeros((size, size))
-    A[:n, :n] = J[np.ix_(keep, keep)]
-    A[:n, n] = push * force[keep] - rise * floor[keep]
-    A[n, n] = math.exp(-period / tau)
-    C = np.zeros((2, n))
+    inputs = _edge_inputs(robot, edge, parts)
+    _, push, rise = inputs
+    C = np.zeros((2, keep.size))
     C[:, plant_rows] = model.C
-    Cz = np.zeros((2, size))
-    for axis in range(2):
-        rows = slice(n + 1 + axis * nf, n + 1 + (axis + 1) * nf)
-        A[rows, rows] = fa
-        A[rows, :n] = fb @ C[axis : axis + 1]
-        Cz[axis, rows] = fc[0]
-        Cz[axis, :n] = fd[0, 0] * C[axis]
-    x0 = np.zeros(size)
-    x0[n] = 1.0
-    x0[plant_rows[model.base_z]] = -rise
-    closed = EdgeSystem(A, np.zeros((size, 0)), Cz, x0, n)
-    z = response(closed, A, ticks)
+    disturbance = push * force[keep] - rise * floor[keep]
+    closed = _augment(
+        J[np.ix_(keep, keep)], np.zeros((keep.size, 0)), disturbance, C, plant_rows[model.base_z], inputs, period
+    )
+    z = response(closed, closed.A, ticks)
     return (z**2).sum(axis=0)
 
 
@@ -419,11 +420,8 @@ def simulate_full_information(
     n = model.keep.size
     for k in range(ticks):
         x = plant.state_vector()[: n_full - 4][model.keep] - reference
-        x[model.base_z] -= (
-            reference_z
-            + rigid_path_height(terrain, float(plant.q[j["base_x"].idx_q]), radius)
-            - (reference[model.base_z])
-        )
+        axle_height = reference_z + rigid_path_height(terrain, float(plant.q[j["base_x"].idx_q]), radius)
+        x[model.base_z] += reference[model.base_z] - axle_height  # the axle follows the floor under the wheel
         u = model.currents - gain[:, :n] @ x - gain[:, n + 1 :] @ filters.ravel()
         command = Command(u[:3].copy(), float(u[3]))
         for _ in range(substeps):
