@@ -25,6 +25,7 @@ from wbc_twmm.bound import (
 from wbc_twmm.certificate import closed_loop_eigenvalues
 from wbc_twmm.controller import SensorFault, WholeBodyController
 from wbc_twmm.enhanced import EnhancedController, enhanced_gains
+from wbc_twmm.gains import designed
 from wbc_twmm.params import RobotParams, heavier, longer
 from wbc_twmm.plant import Plant
 from wbc_twmm.scenarios import rough_floor
@@ -167,3 +168,19 @@ def test_full_information_bound_is_below_every_controller(edge):
     assert bound_tight[0] < bound_loose[0]
     for make in (lambda _: WholeBodyController(NOMINAL, rrc=False), lambda _: EnhancedController(NOMINAL)):
         assert bound_tight[0] < closed_loop_cost(make, plant_robot)[0]
+
+
+def _growth_of_arm_mode(make):
+    certificate = closed_loop_eigenvalues(make, NOMINAL)
+    s = certificate.continuous[np.abs(np.abs(certificate.eigenvalues) - 1.0) > 3e-5]
+    arm = s[(np.abs(s.imag) > 10.0) & (np.abs(s.imag) < 20.0)]
+    return float(np.max(arm.real))
+
+
+def test_the_arm_alone_cog_task_needs_eq_31s_rrc_at_table_vi_gains():
+    """docs/enhanced.md: with the COG task on the arm alone at K_hp = 900, the projected RRC (eq 29) leaves the arm
+    mode growing (+1.97 s⁻¹ measured); added as in eq 31 it damps it."""
+    gains = designed(NOMINAL)
+    projected = _growth_of_arm_mode(lambda _: EnhancedController(NOMINAL, gains, cog_joints="arm", method="nullspace"))
+    added = _growth_of_arm_mode(lambda _: EnhancedController(NOMINAL, gains, cog_joints="arm", method="paper"))
+    assert projected > 0.5 and added < -0.5
