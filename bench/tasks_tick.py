@@ -82,6 +82,20 @@ def talos_standing_case():
     return robot, stack
 
 
+STANDING_TICKS = 30
+"""Closed-loop ticks of the standing humanoid whose states are timed (each state consistent with both soles down)."""
+
+
+def standing_states(robot, stack, n: int, dt: float = 1e-3) -> list[tuple[np.ndarray, np.ndarray]]:
+    """States of the standing humanoid in closed loop from q0 at rest (the stack's q̈ integrated), feet down."""
+    config = Configuration(robot.model, robot.q0)
+    states = []
+    for _ in range(n):
+        states.append((config.q.copy(), config.v.copy()))
+        config.step(stack.solve(config).qdd, dt)
+    return states
+
+
 def pink_tick(robot, target, solver: str, failures: list):
     """A closure timing pink's ``solve_ik`` on the same COM + posture problem, or ``None`` without pink.
 
@@ -180,7 +194,9 @@ def main() -> None:
         return
     robot, stack = case
     model = robot.model
-    us = interleaved({"ours": ours_tick(model, stack), "aba": aba_tick(model)}, trajectory(model, robot.q0), args.ticks)
+    states = standing_states(robot, stack, STANDING_TICKS)
+    ticks = ROUNDS * STANDING_TICKS  # a dynamic QP with contacts costs milliseconds: fewer ticks
+    us = interleaved({"ours": ours_tick(model, stack), "aba": aba_tick(model)}, states, ticks)
     label = f"talos standing, dynamic QP (nv={model.nv})"
     print(f"{label:<34}{us['ours']:>9.1f}{'-':>9}{us['aba']:>8.2f}{'-':>11}{us['ours'] / us['aba']:>9.1f}x  printed")
 
