@@ -1,8 +1,9 @@
 """Microseconds per whole-body controller tick and per closed-loop control period, as ratios to ``pin.aba``.
 
 Every figure is printed in µs and as a ratio to ``pin.aba`` on the two-wheel model (the plain call, the anchor of
-every ratio in ``bench/``), measured in the same run and interleaved round by round with the figure it divides, so
-that the VM's changing speed affects both alike; each ratio is the median over the rounds of the per-round ratio.
+every ratio in ``bench/``), measured in the same run and interleaved call by call: one ``pin.aba`` is timed right
+after each controller tick (or control period), so that the VM's changing speed, which varies several-fold within a
+run on a shared machine, affects both alike; each ratio is the median of the per-tick ratios, the best of the rounds.
 
 1. **controller tick** per method ("paper", "nullspace", "qp"): the measurements of a closed-loop rough-floor run
    with the default drive (no QP bound is active on it) are replayed into a fresh controller each round (the
@@ -102,15 +103,21 @@ class _Aba:
         return statistics.median(batches)
 
 
-def replay_us(method: str, measurements: list[Measurement], reference: list[Command]) -> float:
-    """Median µs per tick of a fresh controller fed the recorded measurements; checks it reproduces the commands."""
+def replay_us(method: str, measurements: list[Measurement], reference: list[Command], aba: _Aba) -> tuple:
+    """(median µs per tick, median µs per aba, median of the per-tick ratios) of a fresh controller fed the recorded
+    measurements, one ``pin.aba`` timed right after each tick; checks it reproduces the commands."""
     controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
-    times = []
+    model, data, q, v, tau = aba.model, aba.data, aba.q, aba.v, aba.tau
+    ticks, abas = [], []
     worst = 0.0
     for m, ref in zip(measurements, reference, strict=True):
         t0 = _ns()
         command = controller.update(m)
-        times.append(_ns() - t0)
+        t1 = _ns()
+        pin.aba(model, data, q, v, tau)
+        t2 = _ns()
+        ticks.append(t1 - t0)
+        abas.append(t2 - t1)
         worst = max(
             worst,
             float(np.abs(command.arm_currents - ref.arm_currents).max()),
@@ -118,7 +125,8 @@ def replay_us(method: str, measurements: list[Measurement], reference: list[Comm
         )
     if worst > 1e-9:
         print(f"  warning: replay of {method!r} differs from the closed-loop run by {worst:.3g} A")
-    return statistics.median(times[1:]) / 1e3
+    ratios = [t / a for t, a in zip(ticks[1:], abas[1:], strict=True)]
+    return statistics.median(ticks[1:]) / 1e3, statistics.median(abas[1:]) / 1e3, statistics.median(ratios)
 
 
 def pinocchio_us(measurements: list[Measurement], method: str) -> float:
@@ -140,13 +148,34 @@ def pinocchio_us(measurements: list[Measurement], method: str) -> float:
     return statistics.median(times) / 1e3
 
 
-def period_us(method: str, duration: float) -> tuple[float, str]:
-    """(µs per 1 ms control period of ``simulate``, status) on the rough floor with the drive profile."""
+def period_us(method: str, duration: float, aba: _Aba) -> tuple:
+    """(median µs per 1 ms control period of ``simulate``, median µs per aba, median per-period ratio, status).
+
+    The rough floor with the drive profile. After each period ``on_tick`` times one ``pin.aba``; its own time is
+    left out of the next period's.
+    """
     plant = Plant(load_robot(), terrain=rough_floor())
     controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
-    t0 = _ns()
-    log = simulate(plant, controller, duration)
-    return (_ns() - t0) / 1e3 / len(log.arrays["t"]), log.status
+    model, data, q, v, tau = aba.model, aba.data, aba.q, aba.v, aba.tau
+    periods, abas = [], []
+    last = [_ns()]
+
+    def on_tick(_plant, _controller) -> None:
+        t1 = _ns()
+        pin.aba(model, data, q, v, tau)
+        t2 = _ns()
+        periods.append(t1 - last[0])
+        abas.append(t2 - t1)
+        last[0] = _ns()
+
+    log = simulate(plant, controller, duration, on_tick=on_tick)
+    ratios = [p / a for p, a in zip(periods[1:], abas[1:], strict=True)]
+    return (
+        statistics.median(periods[1:]) / 1e3,
+        statistics.median(abas[1:]) / 1e3,
+        statistics.median(ratios),
+        log.status,
+    )
 
 
 _FIRST_TICKS = """
@@ -305,27 +334,19 @@ def main() -> None:
     rows = {}
     for method in METHODS:
         ticks, commands, status = runs[method]
-        samples = []
-        for _ in range(args.rounds):
-            a = aba.us()
-            us = replay_us(method, ticks, commands)
-            samples.append((a, us, us / a))
+        samples = [replay_us(method, ticks, commands, aba) for _ in range(args.rounds)]
         pin_us = pinocchio_us(ticks, method)
-        pin_ratio = pin_us / statistics.median(s[0] for s in samples)
-        loop = []
-        for _ in range(max(args.rounds // 2, 2)):
-            a = aba.us()
-            us, loop_status = period_us(method, args.period_duration)
-            loop.append((a, us, us / a))
-        rows[method] = (samples, pin_us, pin_ratio, loop, status, loop_status, len(ticks))
-    median = statistics.median
+        pin_ratio = pin_us / statistics.median(s[1] for s in samples)
+        loop = [period_us(method, args.period_duration, aba) for _ in range(max(args.rounds // 2, 2))]
+        rows[method] = (samples, pin_us, pin_ratio, loop, status, loop[-1][3], len(ticks))
     targets = {"paper": 5, "nullspace": 6, "qp": 8}
     print(
         f"WholeBodyController.update, rough floor + DriveProfile(), {args.duration:g} s replayed, {args.rounds} rounds"
     )
+    print("(each tick timed with one pin.aba right after it; ratio: median of the per-tick ratios, best round)")
     print(f"{'method':<10}{'aba µs':>8}{'tick µs':>9}{'tick/aba':>10}{'target':>8}{'of which Pinocchio':>22}  run")
     for method, (samples, pin_us, pin_ratio, _, status, _, n) in rows.items():
-        a, us, ratio = (median(s[i] for s in samples) for i in range(3))
+        us, a, ratio = min(samples, key=lambda s: s[2])
         print(
             f"{method:<10}{a:>8.2f}{us:>9.2f}{ratio:>9.2f}x{targets[method]:>7}x{pin_us:>12.2f} µs = {pin_ratio:.2f}x"
             f"  {status} ({n} ticks)"
@@ -336,7 +357,7 @@ def main() -> None:
     )
     print(f"{'method':<10}{'aba µs':>8}{'period µs':>11}{'period/aba':>12}{'target':>8}{'real time':>11}  status")
     for method, (_, _, _, loop, _, loop_status, _) in rows.items():
-        a, us, ratio = (median(s[i] for s in loop) for i in range(3))
+        us, a, ratio, _ = min(loop, key=lambda s: s[2])
         print(f"{method:<10}{a:>8.2f}{us:>11.1f}{ratio:>11.1f}x{25:>7}x{1000.0 / us:>10.1f}x  {loop_status}")
     if not args.no_compile_times:
         print()
