@@ -22,6 +22,7 @@ from wbc_twmm.tasks import (
     installed_solvers,
     load_example_robot,
 )
+from wbc_twmm.tasks.linalg import weighted_pinv
 from wbc_twmm.tasks.solvers import make_qp
 
 ICUB_SOLES = ("l_sole", "r_sole")
@@ -93,3 +94,21 @@ def test_weighted_qp_on_two_soles_is_solved_not_falsely_damped(icub):
         gap -= pin.getFrameJacobian(model, data, c.frame_id, pin.LOCAL).T @ sol.forces[c.name]
     assert np.abs(gap).max() < 1e-6
     assert np.all(np.abs(sol.tau) <= tau_max + 1e-9)
+
+
+def test_full_rank_gram_of_many_rows_is_inverted_without_eigh():
+    """Grams of 4+ rows went through eigh (4.5 ms for 29 rows with OpenBLAS's threads); now a Cholesky test first.
+
+    Checked against the formula W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹ (eq 30) computed with numpy's inverse; just below ε the same
+    matrix is damped, as on the eigenvalue path.
+    """
+    rng = np.random.default_rng(4)
+    jac, w_inv = rng.normal(size=(6, 9)), rng.uniform(0.5, 2.0, 9)
+    pinv, damped = weighted_pinv(jac, w_inv, 1e-3, 2e-3)
+    expected = (w_inv[:, None] * jac.T) @ np.linalg.inv((jac * w_inv) @ jac.T)
+    assert not damped and np.allclose(pinv, expected, rtol=1e-10, atol=1e-12)
+    u, s, vt = np.linalg.svd(jac * np.sqrt(w_inv), full_matrices=False)
+    s[-1] = 1.9e-3  # one direction just below ε = 2e-3
+    near = (u * s) @ vt / np.sqrt(w_inv)
+    pinv, damped = weighted_pinv(near, w_inv, 1e-3, 2e-3)
+    assert damped and np.linalg.norm(pinv, 2) < 1.155 / 2e-3 * np.sqrt(w_inv.max() / w_inv.min())
