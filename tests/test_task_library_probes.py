@@ -17,6 +17,7 @@ from wbc_twmm.tasks import (
     CoMTask,
     Configuration,
     Dynamics,
+    JointLimits,
     PlaneContact,
     PostureTask,
     installed_solvers,
@@ -112,3 +113,39 @@ def test_full_rank_gram_of_many_rows_is_inverted_without_eigh():
     near = (u * s) @ vt / np.sqrt(w_inv)
     pinv, damped = weighted_pinv(near, w_inv, 1e-3, 2e-3)
     assert damped and np.linalg.norm(pinv, 2) < 1.155 / 2e-3 * np.sqrt(w_inv.max() / w_inv.min())
+
+
+def test_contact_qp_with_binding_cones_and_torques_holds_the_soles(icub):
+    """icub, limits from the URDF, a random velocity, a posture 0.3 rad away: cones and a wrist torque bind.
+
+    The status is degraded with "bounds active" (a true reason); the soles, the equation of motion and the torque
+    bounds hold, recomputed with Pinocchio. (Once, in a probe, proxqp called this feasible QP "primal infeasible"
+    at its 1e-9 certificate threshold; not reproduced since.)
+    """
+    model = icub.model
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    q, v = icub.q0.copy(), 0.1 * rng.standard_normal(model.nv)
+    com = CoMTask(model, kp=100.0, kd=20.0)
+    com.set_target(pin.centerOfMass(model, data, q) + [0.0, 0.05, -0.03])
+    posture = PostureTask(model, kp=10.0, kd=6.0)
+    posture.set_target(q[7:] + 0.3)
+    soles = [PlaneContact(model, f, length=0.10, width=0.05, mu=0.5) for f in ICUB_SOLES]
+    tau_max = np.where(model.effortLimit[6:] > 0.0, model.effortLimit[6:], 100.0)
+    dyn = Dynamics(actuated=icub.actuated_joints, tau_max=tau_max, passive=("root_joint",))
+    limits = JointLimits.from_model(model)
+    stack = TaskStack(model, [com, posture], method="qp", dynamics=dyn, contacts=soles, limits=limits)
+    sol = stack.solve(Configuration(model, q, v))
+    assert sol.status is Status.DEGRADED and "bounds active" in sol.message, sol.message
+    pin.forwardKinematics(model, data, q, v, sol.qdd)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    gap = pin.rnea(model, data, q, v, sol.qdd)
+    gap[6:] -= sol.tau
+    for c in soles:
+        acc = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
+        assert np.abs(acc - c.acceleration).max() < 1e-6
+        gap -= pin.getFrameJacobian(model, data, c.frame_id, pin.LOCAL).T @ sol.forces[c.name]
+        assert sol.forces[c.name][2] > 0.0
+    assert np.abs(gap).max() < 1e-6
+    assert np.all(np.abs(sol.tau) <= tau_max + 1e-6)
