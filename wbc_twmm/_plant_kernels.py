@@ -21,6 +21,9 @@ with n = nv + 3 and k plates (``layout`` gives the offsets):
 
 ``wheel_force`` is the 6-vector of the wheel joint's external force (Pinocchio's ``Force.vector``, local frame),
 written in place.
+
+The sensors' noise-free reading (``measure``) takes the sensor model as a small array (the ``S_*`` offsets) and
+writes the reading in the ``M_*`` layout; the model itself is documented in :class:`wbc_twmm.plant.SensorParams`.
 """
 
 from __future__ import annotations
@@ -54,6 +57,24 @@ W_CONTACT = 4  # entries of the contact summary in work
 FEATURE = 6  # entries per contact feature row: x, z, n_x, n_z, depth, normal force
 HEADER = 2  # nv, k
 INDEX = 7  # the joint velocity indices
+
+S_MOTOR_RESOLUTION = 0  # arm encoder step [rad] (0: unquantised)
+S_WHEEL_RESOLUTION = 1  # wheel encoder step [rad] (0: unquantised)
+S_ANGLE_BIAS = 2  # inclinometer offset [rad]
+S_RATE_BIAS = 3  # gyro offset [rad/s]
+S_HEIGHT = 4  # the inclinometer's height above the axle [m]; NaN: an ideal angle sensor
+S_GRAVITY = 5  # g [m/s²]
+S_Q_BODY = 6  # configuration indices of the body and the wheel (as floats)
+S_Q_WHEEL = 7
+S_SIZE = 8
+
+M_MOTORS = 0  # the reading: arm motor encoders (3) [rad]
+M_CURRENTS = 3  # arm motor currents (3) [A]
+M_WHEEL = 6  # wheel encoder, relative to the body [rad]
+M_BODY = 7  # inclinometer [rad]
+M_RATE = 8  # gyro [rad/s]
+M_WHEEL_CURRENT = 9  # wheel motor current [A]
+M_SIZE = 10
 
 
 def entry_point(kernel: Callable, *examples: object) -> Callable:
@@ -321,3 +342,40 @@ def integrate_then_forces(buffer: np.ndarray, link_acc: np.ndarray, wheel_force:
     state, params, index, work, plates = _views(buffer)
     _integrate(state, link_acc, work, h)
     _forces(state, params, index, plates, work, wheel_force, h)
+
+
+@njit(cache=True)
+def _quantise(value: float, resolution: float) -> float:
+    """The encoder reading of ``value``: the nearest step of ``resolution`` (0: unquantised; ties to even)."""
+    return value if resolution == 0.0 else np.rint(value / resolution) * resolution
+
+
+@njit(cache=True)
+def measure(buffer: np.ndarray, sensors: np.ndarray, out: np.ndarray) -> None:
+    """The sensors' reading of the current state before noise, written to ``out`` (``M_*`` layout).
+
+    Encoders quantised; the inclinometer reads θ0 + bias, or, with a height h, θ0 + bias − atan2(a_x, a_z + g)
+    with (a_x, a_z) the acceleration of the body point h above the axle from the last step's q̈ (the apparent
+    vertical of an accelerometer); the gyro θ̇0 + bias; the currents the latched (saturated) ones.
+    """
+    state, params, index, work, _ = _views(buffer)
+    nv = int(buffer[0])
+    ix, iz, ib = int(index[0]), int(index[1]), int(index[3])
+    theta0, rate0 = state[int(sensors[S_Q_BODY])], state[nv + 3 + ib]
+    resolution = sensors[S_MOTOR_RESOLUTION]
+    for j in range(3):
+        out[M_MOTORS + j] = _quantise(state[nv + j], resolution)
+        out[M_CURRENTS + j] = params[P_CURRENTS + j]
+    out[M_WHEEL] = _quantise(state[int(sensors[S_Q_WHEEL])] - theta0, sensors[S_WHEEL_RESOLUTION])
+    body_angle = theta0 + sensors[S_ANGLE_BIAS]
+    height = sensors[S_HEIGHT]
+    if not math.isnan(height):
+        acc = work[nv + 3 : 2 * nv + 3]  # the last step's q̈
+        body_acc = acc[ib]
+        sin0, cos0 = math.sin(theta0), math.cos(theta0)
+        a_x = acc[ix] + height * (body_acc * cos0 - rate0 * rate0 * sin0)
+        a_z = acc[iz] - height * (body_acc * sin0 + rate0 * rate0 * cos0)
+        body_angle -= math.atan2(a_x, a_z + sensors[S_GRAVITY])
+    out[M_BODY] = body_angle
+    out[M_RATE] = rate0 + sensors[S_RATE_BIAS]
+    out[M_WHEEL_CURRENT] = params[P_CURRENTS + 3]

@@ -68,6 +68,8 @@ from . import _plant_kernels as _kernels
 from .model import TwmmRobot
 from .terrain import Terrain
 
+_new = object.__new__
+
 
 @dataclass(frozen=True)
 class Command:
@@ -288,6 +290,7 @@ class Plant:
         self._arm_kt = np.array([a.torque_constant for a in p.arm])
         self._arm_limit = np.array([a.current_limit for a in p.arm])
         self._rng = np.random.default_rng(self.sensors.seed)
+        self._set_sensor_model(self.sensors)
         self._last_command: Command | None = None
         self.reset()
 
@@ -422,41 +425,52 @@ class Plant:
 
     # -- sensors ---------------------------------------------------------------------------------------------
     def measure(self) -> Measurement:
-        """What the sensors give now: encoders, inclinometer, gyro, currents (nothing else)."""
-        s, rng = self.sensors, self._rng
-        theta0, rate0 = float(self.q[self._qb]), float(self.v[self._ib])
-        wheel_rel = float(self.q[self._qw]) - theta0
-        body_angle = theta0 + s.body_angle_bias
-        if s.inclinometer_height is not None:
-            body_angle -= self._apparent_vertical(theta0, rate0, s.inclinometer_height)
-        body_rate = rate0 + s.body_rate_bias
-        arm_currents = self._arm_current.copy()
-        wheel_current = float(self._currents[3])
-        if s.body_angle_noise:
-            body_angle += s.body_angle_noise * rng.standard_normal()
-        if s.body_rate_noise:
-            body_rate += s.body_rate_noise * rng.standard_normal()
-        if s.current_noise:
-            arm_currents += s.current_noise * rng.standard_normal(3)
-            wheel_current += s.current_noise * rng.standard_normal()
-        return Measurement(
-            t=self.t,
-            motor_angles=_quantise(self.motor_angle, s.motor_encoder_resolution),
-            wheel_angle=float(_quantise(wheel_rel, s.wheel_encoder_resolution)),
-            body_angle=float(body_angle),
-            body_rate=float(body_rate),
-            arm_currents=arm_currents,
-            wheel_current=float(wheel_current),
-        )
+        """What the sensors give now: encoders, inclinometer, gyro, currents (nothing else).
 
-    def _apparent_vertical(self, theta0: float, rate0: float, height: float) -> float:
-        """Tilt of the specific force at a point ``height`` above the axle on the body [rad] (last step's acc.)."""
-        acc = self._link_acc
-        body_acc = float(acc[self._ib])
-        sin0, cos0 = math.sin(theta0), math.cos(theta0)
-        a_x = float(acc[self._ix]) + height * (body_acc * cos0 - rate0 * rate0 * sin0)
-        a_z = float(acc[self._iz]) - height * (body_acc * sin0 + rate0 * rate0 * cos0)
-        return math.atan2(a_x, a_z + self.robot.params.gravity)
+        The reading is :func:`wbc_twmm._plant_kernels.measure` (quantised encoders, biases, the apparent vertical);
+        Gaussian noise is drawn only for the channels whose standard deviation is non-zero, in the order
+        inclinometer, gyro, arm currents, wheel current.
+        """
+        s, k = self.sensors, _kernels
+        if s is not self._sensor_model:
+            self._set_sensor_model(s)
+        out = np.empty(k.M_SIZE)
+        self._measure(self._buffer, self._sensor_params, out)
+        arm_currents = out[k.M_CURRENTS : k.M_CURRENTS + 3]
+        if self._noisy:
+            rng = self._rng
+            if s.body_angle_noise:
+                out[k.M_BODY] += s.body_angle_noise * rng.standard_normal()
+            if s.body_rate_noise:
+                out[k.M_RATE] += s.body_rate_noise * rng.standard_normal()
+            if s.current_noise:
+                arm_currents += s.current_noise * rng.standard_normal(3)
+                out[k.M_WHEEL_CURRENT] += s.current_noise * rng.standard_normal()
+        wheel_angle, body_angle, body_rate, wheel_current = out[k.M_WHEEL :].tolist()
+        m = _new(Measurement)  # the frozen dataclass's fields set without its per-field object.__setattr__
+        m.__dict__.update(
+            t=self.t,
+            motor_angles=out[k.M_MOTORS : k.M_MOTORS + 3],
+            wheel_angle=wheel_angle,
+            body_angle=body_angle,
+            body_rate=body_rate,
+            arm_currents=arm_currents,
+            wheel_current=wheel_current,
+        )
+        return m
+
+    def _set_sensor_model(self, s: SensorParams) -> None:
+        """The sensor model ``s`` in the layout of :func:`wbc_twmm._plant_kernels.measure`."""
+        k, params = _kernels, np.zeros(_kernels.S_SIZE)
+        params[k.S_MOTOR_RESOLUTION] = s.motor_encoder_resolution
+        params[k.S_WHEEL_RESOLUTION] = s.wheel_encoder_resolution
+        params[k.S_ANGLE_BIAS], params[k.S_RATE_BIAS] = s.body_angle_bias, s.body_rate_bias
+        params[k.S_HEIGHT] = math.nan if s.inclinometer_height is None else s.inclinometer_height
+        params[k.S_GRAVITY] = self.robot.params.gravity
+        params[k.S_Q_BODY], params[k.S_Q_WHEEL] = self._qb, self._qw
+        self._sensor_model, self._sensor_params = s, params
+        self._noisy = bool(s.body_angle_noise or s.body_rate_noise or s.current_noise)
+        self._measure = _kernels.entry_point(_kernels.measure, self._buffer, params, np.empty(k.M_SIZE))
 
     # -- ground truth ----------------------------------------------------------------------------------------
     @property
@@ -546,13 +560,6 @@ class Plant:
             "joint_springs": float(0.5 * np.sum(self._stiffness * stretch**2)),
             "contact": float(contact),
         }
-
-
-def _quantise(values: np.ndarray | float, resolution: float) -> np.ndarray:
-    """The encoder reading of ``values``: the nearest step of ``resolution`` (0: unquantised), as a new array."""
-    if resolution == 0.0:
-        return np.array(values, dtype=float)
-    return np.round(values / resolution) * resolution
 
 
 def _finite_vector(name: str, values: object, size: int) -> np.ndarray:
