@@ -1,12 +1,13 @@
 """Sweep throughput: the same small study on one worker and on two, cases/s and the speed-up.
 
-Run: python bench/sweep_throughput.py [--cases 8] [--duration 1.0]
+Run: python bench/sweep_throughput.py [--cases 16] [--duration 2.0]
 
-Each pool is started and warmed (every worker imports the package and runs a tiny case) before it is timed, so the
-figures are the cases' cost, not process start-up. Each case is a rough-floor run of ``--duration`` s on its own
-random floor, stored in a fresh SQLite file. Also printed: a case's wall time per simulated control tick in µs and
-as a multiple of ``pin.aba`` on the same model in the same run, and the load average, which says how much of the
-machine the other processes left (on a shared 2-core machine the speed-up measured is indicative only).
+Each pool is started and warmed (every worker runs a tiny case in its initializer, which imports the package and
+loads the numba caches) before it is timed, so the figures are the cases' cost, not process start-up. Each case is
+a rough-floor run of ``--duration`` s on its own random floor, stored in a fresh SQLite file. Also printed: a case's
+worker time per simulated control tick in µs and as a multiple of ``pin.aba`` on the same model in the same run,
+and the load average, which says how much of the machine the other processes left (on a shared 2-core machine the
+speed-up measured is indicative only).
 """
 
 import argparse
@@ -35,10 +36,15 @@ def _aba_us(repeats: int = 20000) -> float:
     return (time.perf_counter() - start) / repeats * 1e6
 
 
+def _warm() -> None:
+    """Pool initializer: import the package and run a tiny case in this worker (numba caches loaded)."""
+    run_case(Study("warm", fixed={"duration": 0.01}).cases()[0])
+
+
 def _timed(workers: int, study: Study, folder: Path) -> float:
-    tiny = Study("warm", fixed={"duration": 0.01}).cases()[0]
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        list(pool.map(run_case, [tiny] * (4 * workers)))
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_warm) as pool:
+        list(pool.map(abs, range(4 * workers)))  # every worker started and through its initializer
         start = time.perf_counter()
         result = run_sweep(study, pool, folder / f"w{workers}.sqlite", workers=workers, progress=False)
         elapsed = time.perf_counter() - start
@@ -50,8 +56,8 @@ def _timed(workers: int, study: Study, folder: Path) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--cases", type=int, default=8)
-    parser.add_argument("--duration", type=float, default=1.0, help="simulated time per case [s]")
+    parser.add_argument("--cases", type=int, default=16)
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated time per case [s]")
     args = parser.parse_args()
     study = Study(
         "throughput",
