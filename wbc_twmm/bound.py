@@ -44,6 +44,7 @@ import pinocchio as pin
 from scipy.linalg import solve_discrete_are
 from scipy.signal import butter, tf2ss
 
+from .certificate import closed_loop_step, linearise
 from .model import TwmmRobot, load_robot
 from .plant import Command, Plant, SensorParams
 from .terrain import Terrain
@@ -308,7 +309,7 @@ def closed_loop_cost(
     """Σ z² per axis [m²·tick] of the plant with a controller under the edge (module docstring, step 5).
 
     The controller is linearised together with the plant through both step functions about their common
-    equilibrium (as :func:`wbc_twmm.certificate.closed_loop_eigenvalues` does), with the floor-height input and the
+    equilibrium (:func:`wbc_twmm.certificate.linearise`, as the certificate does), with the floor-height input and the
     horizontal force on the axle as inputs. ``make_controller`` builds it from the plant's model; it must stand
     still (``drive=None``).
     """
@@ -317,41 +318,10 @@ def closed_loop_cost(
     plant = plants[0]
     controller = make_controller(robot)
     period = controller.gains.period
-    substeps = round(period / plant.dt)
     plant.load_state_vector(model.state)
-    frozen = plant.measure()
-    for _ in range(200):
-        controller.update(frozen)
-    controller.reset_wheel_command(frozen)
-    n_plant = plant.state_vector().size
-
-    def F(x: np.ndarray, which: int = 0) -> np.ndarray:
-        p = plants[which]
-        p.load_state_vector(x[:n_plant])
-        controller.load_state_vector(x[n_plant:])
-        command = controller.update(p.measure())
-        for _ in range(substeps):
-            p.step(command)
-        return np.concatenate([p.state_vector(), controller.state_vector()])
-
-    def jacobian(x: np.ndarray) -> np.ndarray:
-        out = np.empty((x.size, x.size))
-        for i in range(x.size):
-            h = 1e-6 * max(1.0, abs(x[i]))
-            e = np.zeros(x.size)
-            e[i] = h
-            out[:, i] = (F(x + e) - F(x - e)) / (2 * h)
-        return out
-
-    x = np.concatenate([plant.state_vector(), controller.state_vector()])
-    for _ in range(6):
-        residual = F(x) - x
-        if np.max(np.abs(residual)) < 1e-10:
-            break
-        x = x + np.linalg.lstsq(jacobian(x) - np.eye(x.size), -residual, rcond=1e-10)[0]
-    J = jacobian(x)
-    floor = (F(x, 1) - F(x, -1)) / 2e-6
-    plant.load_state_vector(x[:n_plant])
+    linear = linearise(plant, controller)  # leaves the plant at the equilibrium x*
+    x, J = linear.equilibrium, linear.jacobian
+    floor = (closed_loop_step(plants[1], controller)(x) - closed_loop_step(plants[-1], controller)(x)) / 2e-6
     mass = pin.crba(robot.model, robot.model.createData(), plant.q.copy())
     mass = np.triu(mass) + np.triu(mass, 1).T
     nv = robot.model.nv
