@@ -4,7 +4,8 @@
 
     wbc-twmm run rough-floor [--out DIR] [--plates X0:LEN:THICK,...] [--duration S] [--method paper|nullspace|qp]
                              [--no-rrc | --rrc-only] [--view] [--seed N] [--noise] [--no-progress]
-                             [--kvd-hf K [--kvd-hf-corner W]] [--accelerometer H] [--body-angle-crossover W]
+                             [--kvd-hf K] [--kvd-hf-corner W] [--accelerometer H] [--body-angle-crossover W]
+                             [--design paper|enhanced]
     wbc-twmm run paper-sim   [--out DIR] [--lines 1,2,3,4] [--duration S] [--method ...] [--no-progress]
     wbc-twmm replay LOG.npz  [--out FILE.html] [--fps F] [--serve] [--port N]
     wbc-twmm plot LOG.npz [LOG.npz ...] [--out DIR]
@@ -303,8 +304,9 @@ def _lines_type(text: str) -> list[int]:
 
 def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     from .controller import METHODS
+    from .enhanced import BODY_DAMPING_CORNER, BODY_DAMPING_HF
     from .gains import Gains
-    from .scenarios import ROUGH_FLOOR_DURATION
+    from .scenarios import DESIGNS, ROUGH_FLOOR_DURATION
 
     p.add_argument(
         "--out",
@@ -322,18 +324,28 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
         "default: the paper-like floor)",
     )
     p.add_argument(
+        "--design",
+        choices=DESIGNS,
+        default="paper",
+        help="the controller: 'paper' (the paper's, WholeBodyController with the designed gains) or 'enhanced' "
+        "(beyond the paper: EnhancedController with enhanced_gains, docs/enhanced.md; --method does not apply; "
+        "the gain options below modify the chosen design's gains) (default: %(default)s)",
+    )
+    p.add_argument(
         "--kvd-hf",
         type=_positive_float_type,
         default=None,
         metavar="K",
-        help="extra body damping K_vd,hf [1/s] above --kvd-hf-corner (Gains.kvd_hf, beyond the paper; default: off)",
+        help="extra body damping K_vd,hf [1/s] above --kvd-hf-corner (Gains.kvd_hf, beyond the paper; default: the "
+        f"design's: off with --design paper, {BODY_DAMPING_HF} with --design enhanced)",
     )
     p.add_argument(
         "--kvd-hf-corner",
         type=_positive_float_type,
-        default=Gains().kvd_hf_corner,
+        default=None,
         metavar="W",
-        help="corner of --kvd-hf [rad/s] (default: %(default)s)",
+        help=f"corner of --kvd-hf [rad/s] (default: the design's: {Gains().kvd_hf_corner} with --design paper, "
+        f"{BODY_DAMPING_CORNER} with --design enhanced)",
     )
     p.add_argument(
         "--accelerometer",
@@ -537,22 +549,42 @@ def _register_from(module: str, parser: argparse.ArgumentParser) -> None:
 
 # -- studies --------------------------------------------------------------------------------------------------------
 def _rough_floor_gains(args: argparse.Namespace) -> Any:
-    """The designed gains with the options of ``run rough-floor``; ``None`` when none is given (the default)."""
+    """The design's gains with the options of ``run rough-floor``; ``None`` when none is given (the default).
+
+    ``--design paper`` starts from :func:`~wbc_twmm.gains.designed`, ``--design enhanced`` from
+    :func:`~wbc_twmm.enhanced.enhanced_gains` (on the nominal robot, as :func:`~wbc_twmm.scenarios.rough_floor`).
+
+    Raises:
+        UsageError: ``--design enhanced`` with ``--accelerometer`` or ``--body-angle-crossover``: the enhanced
+            controller has no body-angle estimator (it reads the inclinometer as an ideal angle sensor).
+    """
     from dataclasses import replace
 
+    from .enhanced import enhanced_gains
     from .gains import designed
     from .model import load_robot
 
+    if args.design == "enhanced" and (args.accelerometer is not None or args.body_angle_crossover is not None):
+        given = "--accelerometer" if args.accelerometer is not None else "--body-angle-crossover"
+        raise UsageError(
+            f"argument {given}: not with --design enhanced (it has no body-angle estimator: it reads the "
+            "inclinometer as an ideal angle sensor); use --design paper"
+        )
     options: dict = {}
     if args.kvd_hf is not None:
-        options.update(kvd_hf=args.kvd_hf, kvd_hf_corner=args.kvd_hf_corner)
+        options["kvd_hf"] = args.kvd_hf
+    if args.kvd_hf_corner is not None:
+        options["kvd_hf_corner"] = args.kvd_hf_corner
     crossover = args.body_angle_crossover
     if args.accelerometer is not None:
         crossover = ACCELEROMETER_CROSSOVER if crossover is None else crossover
         options["inclinometer_apparent_vertical"] = True
     if crossover is not None:
         options["body_angle_crossover"] = crossover
-    return replace(designed(load_robot()), **options) if options else None
+    if not options:
+        return None
+    start = enhanced_gains if args.design == "enhanced" else designed
+    return replace(start(load_robot()), **options)
 
 
 @contextlib.contextmanager
@@ -662,6 +694,7 @@ def run_rough_floor(args: argparse.Namespace) -> int:
                     sensors=sensors,
                     progress=label if args.progress else False,
                     on_tick=None if viewer is None else live_view_callback(viewer),
+                    design=args.design,
                 )
                 log.metadata.update({"label": label, "sensors": asdict(sensors), "noise": args.noise})
                 log.save(folder / stem)
@@ -671,6 +704,7 @@ def run_rough_floor(args: argparse.Namespace) -> int:
             summary = {
                 "scenario": "rough_floor",
                 "duration": args.duration,
+                "design": args.design,
                 "method": args.method,
                 "terrain": terrain.as_list(),
                 "sensors": asdict(sensors),

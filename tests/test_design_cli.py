@@ -1,0 +1,63 @@
+"""``wbc-twmm run rough-floor --design``: the enhanced design from the command line (issue #17, item 4)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+
+import pytest
+
+from wbc_twmm import cli, load_robot
+from wbc_twmm.enhanced import enhanced_gains
+from wbc_twmm.gains import designed
+from wbc_twmm.logs import RunLog
+
+SHORT = ["run", "rough-floor", "--rrc-only", "--duration", "1", "--no-progress", "--plates", "flat"]
+
+
+def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
+    """In-process ``wbc-twmm ARGV``: (exit status, stdout, stderr)."""
+    try:
+        code = cli.main(list(argv))
+    except SystemExit as exit_:
+        code = exit_.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_design_enhanced_runs_the_enhanced_controller_and_says_so(tmp_path, capsys):
+    out = tmp_path / "enhanced"
+    code, _, stderr = run_cli(capsys, *SHORT, "--design", "enhanced", "--out", str(out))
+    assert code == 0, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["design"] == "enhanced"
+    log = RunLog.load(out / "with_rrc.npz")
+    assert log.metadata["design"] == "enhanced"
+    assert log.metadata["gains"] == json.loads(json.dumps(asdict(enhanced_gains(load_robot()))))
+
+
+def test_gain_options_modify_the_chosen_designs_gains():
+    parse = cli.build_parser().parse_args
+    enhanced = cli._rough_floor_gains(parse(["run", "rough-floor", "--design", "enhanced", "--kvd-hf", "30"]))
+    start = enhanced_gains(load_robot())
+    assert enhanced.kvd_hf == 30.0
+    assert enhanced.kvd_hf_corner == start.kvd_hf_corner and enhanced.kr == start.kr  # the rest stays enhanced
+    assert enhanced.kr != designed(load_robot()).kr
+    paper = cli._rough_floor_gains(parse(["run", "rough-floor", "--kvd-hf", "30"]))
+    assert paper.kr == designed(load_robot()).kr and paper.kvd_hf_corner == designed(load_robot()).kvd_hf_corner
+    assert cli._rough_floor_gains(parse(["run", "rough-floor", "--design", "enhanced"])) is None
+
+
+@pytest.mark.parametrize("option", [["--accelerometer", "0.1"], ["--body-angle-crossover", "0.5"]])
+def test_design_enhanced_refuses_the_body_angle_estimator_in_one_line(tmp_path, capsys, option):
+    out = tmp_path / "refused"
+    code, stdout, stderr = run_cli(capsys, *SHORT, "--design", "enhanced", *option, "--out", str(out))
+    assert code == 2
+    assert stderr.count("\n") == 1 and option[0] in stderr and "--design enhanced" in stderr
+    assert "Traceback" not in stderr and stdout == ""
+    assert not out.exists()  # refused before any simulation: nothing written
+
+
+def test_unknown_design_is_a_usage_error(capsys):
+    code, _, stderr = run_cli(capsys, "run", "rough-floor", "--design", "magic")
+    assert code == 2 and "--design" in stderr and stderr.count("\n") == 1
