@@ -44,7 +44,7 @@ from .tasks.contacts import Contact
 from .tasks.joints import JointSubset, as_subset
 from .tasks.limits import Dynamics, JointLimits
 from .tasks.linalg import weighted_pinv
-from .tasks.solvers import DEFAULT_SOLVER, check_solver, eliminate, make_qp
+from .tasks.solvers import DEFAULT_SOLVER, check_solver, eliminate, installed_solvers, make_qp
 
 METHODS = ("nullspace", "paper", "qp", "qp-paper", "qp-weighted")
 """The solution methods a :class:`TaskStack` offers."""
@@ -54,7 +54,7 @@ _PAPER_METHODS = ("paper", "qp-paper")
 """Methods that follow eq 31 (no projection, no J̇·v by default)."""
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     """Outcome of a solve."""
 
     SOLVED = "solved"
@@ -364,6 +364,7 @@ class TaskStack:
         self._others = np.setdiff1d(np.arange(model.nv), self.joints.idx_v)
         self.solver = check_solver(solver)
         self._qps: list | None = None
+        self._rescuer = None  # the active-set back-end tried after a proxqp failure (False: none installed)
         self._w_norm = self.weights / float(np.mean(self.weights))
         self._coordinate_names = [
             name if model.nvs[jid] == 1 else f"{name}[{i}]"
@@ -757,7 +758,11 @@ class TaskStack:
             H, g = self._objective(A_all, b_all, scale, np.zeros(self.n), self._zero_forces, lam)
             z, ok, name = self._qps[0].solve(H, g, hard.E, hard.e, hard.C, hard.l, hard.u, hard.lb, hard.ub)
             if not ok:
-                return self._fallback(name, 1, dyn, hard, notes)
+                rescued = self._rescue(H, g, hard.E, hard.e, hard)
+                if rescued is None:
+                    return self._fallback(name, 1, dyn, hard, notes)
+                z, backup = rescued
+                notes.append(f"the weighted QP ended with {name}; solved again by {backup}")
             self._note_active_bounds(z, hard, None, notes, lam)
             return z[: self.n], z[self.n :] * self._force_unit, Status.SOLVED
         if self.method == "qp-paper":
@@ -838,11 +843,28 @@ class TaskStack:
             z, ok, name = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
             if ok and not level.damped and np.abs(z[:n] - targets[k]).max() > 1e-9 * (1.0 + np.abs(targets[k]).max()):
                 # A bound moved the optimum away from the tie-break target, which then biases the level by O(ρ):
-                # one proximal step (the same QP, tie-break toward this solution) cuts the bias by another O(ρ).
-                H, g = self._objective(level.A, level.b, _objective_scale(level.A), z[:n], z[n:], 0.0)
-                z, ok, name = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+                # proximal steps (the same QP, tie-break toward the last solution) shrink the bias geometrically,
+                # at a rate ρ/(σ² + ρ) per direction, slow where the level's gain σ on the bound's face is small
+                # (icub, a foot primary beside a sole whose cone binds: 2.3e-8 m/s² after one step, ∝ ρ).
+                for step in range(_PROXIMAL_STEPS):
+                    H, g = self._objective(level.A, level.b, _objective_scale(level.A), z[:n], z[n:], 0.0)
+                    z_next, ok_next, name_next = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+                    if not ok_next:
+                        if step == 0:
+                            z, ok, name = z_next, ok_next, name_next
+                        break  # a later step failed: keep the last solved one
+                    moved = np.abs(z_next[:n] - z[:n]).max()
+                    z, name = z_next, name_next
+                    if moved <= 1e-12 * (1.0 + np.abs(z[:n]).max()):
+                        break
             if ok and not math.isfinite(float(z @ z)):
                 ok, name = False, f"{name} with a non-finite solution"
+            if not ok:
+                rescued = self._rescue(H, g, A_eq, b_eq, hard)
+                if rescued is not None:
+                    z, backup = rescued
+                    ok = True
+                    notes.append(f"QP of level {k + 1} ({level.name!r}) ended with {name}; solved again by {backup}")
             if not ok:
                 if k == 0:
                     return self._fallback(name, 1, dyn, hard, notes)
@@ -851,6 +873,25 @@ class TaskStack:
             z_prev = z
         self._note_active_bounds(z_prev, hard, targets, notes)
         return z_prev[:n], z_prev[n:] * self._force_unit, Status.SOLVED
+
+    def _rescue(self, H, g, A_eq, b_eq, hard: _Hard) -> tuple[np.ndarray, str] | None:
+        """(z, solver) of the same QP by an installed active-set solver after proxqp failed on it, else ``None``.
+
+        proxqp's iterations can stall on a degenerate contact QP that an active-set method solves (icub with a
+        sole switched back on under a conflicting foot task: PROXQP_MAX_ITER_REACHED, quadprog solved it).
+        """
+        if self.solver != DEFAULT_SOLVER:
+            return None
+        if self._rescuer is None:
+            installed = installed_solvers()
+            backup = next((name for name in _RESCUE_SOLVERS if name in installed), None)
+            self._rescuer = False if backup is None else make_qp(backup, 0, 0, 0, False, self._eps_abs, self._max_iter)
+        if self._rescuer is False:
+            return None
+        z, ok, _ = self._rescuer.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+        if not ok or not math.isfinite(float(z @ z)):
+            return None
+        return z, self._rescuer.solver
 
     def _note_active_bounds(self, z: np.ndarray, hard: _Hard, targets, notes: list[str], lam: float = 0.0) -> None:
         """Name the bounds the solution sits on (zero slack) when a level's residual exceeds its unbounded one's.
@@ -1037,6 +1078,13 @@ class TaskStack:
         if solution is not None:
             lines.append(f"  status {solution.status.value}: {solution.message}")
         return "\n".join(lines)
+
+
+_RESCUE_SOLVERS = ("quadprog", "daqp")
+"""Active-set back-ends, in order, that re-solve a QP level proxqp failed on (when installed)."""
+
+_PROXIMAL_STEPS = 4
+"""At most this many proximal re-solves per QP level when a bound moved its optimum off the tie-break target."""
 
 
 def _objective_scale(A: np.ndarray) -> float:
