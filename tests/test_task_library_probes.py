@@ -17,6 +17,7 @@ from wbc_twmm.tasks import (
     CoMTask,
     Configuration,
     Dynamics,
+    FrameTask,
     JointLimits,
     PlaneContact,
     PostureTask,
@@ -149,3 +150,65 @@ def test_contact_qp_with_binding_cones_and_torques_holds_the_soles(icub):
         assert sol.forces[c.name][2] > 0.0
     assert np.abs(gap).max() < 1e-6
     assert np.all(np.abs(sol.tau) <= tau_max + 1e-6)
+
+
+def _lift_problem(icub, solver):
+    """icub on its left sole lifting the right one 3 cm (primary), COM and a wild posture below; random velocity."""
+    model = icub.model
+    data = model.createData()
+    rng = np.random.default_rng(1)
+    q, v = icub.q0.copy(), 0.05 * rng.standard_normal(model.nv)
+    pin.framesForwardKinematics(model, data, q)
+    foot = FrameTask(model, "r_sole", kp=400.0, kd=40.0)
+    lifted = data.oMf[model.getFrameId("r_sole")].copy()
+    lifted.translation += [0.0, 0.0, 0.03]
+    foot.set_target(lifted)
+    com = CoMTask(model, kp=100.0, kd=20.0)
+    com.set_target(pin.centerOfMass(model, data, q) + [0.0, 0.04, -0.01])
+    posture = PostureTask(model, kp=10.0, kd=6.0)
+    posture.set_target(q[7:] + 1.0)
+    soles = [PlaneContact(model, f, length=0.10, width=0.05, mu=0.5) for f in ICUB_SOLES]
+    tau_max = 10.0 * np.where(model.effortLimit[6:] > 0.0, model.effortLimit[6:], 100.0)
+    dyn = Dynamics(actuated=icub.actuated_joints, tau_max=tau_max, passive=("root_joint",))
+    stack = TaskStack(model, [foot, com, posture], method="qp", dynamics=dyn, contacts=soles, solver=solver)
+    return Configuration(model, q, v), stack, foot, soles
+
+
+@pytest.mark.skipif("quadprog" not in installed_solvers(), reason="quadprog not installed")
+def test_strict_priority_beside_a_binding_cone_is_not_biased_by_the_tie_break(icub):
+    """The foot primary kept a 2.3e-8 m/s² bias (∝ the tie-break ρ) when the standing sole's cone bound the COM.
+
+    Recomputed with pin.forwardKinematics(q, v, q̈): the foot's spatial acceleration meets its PD request, the
+    standing sole does not accelerate, and the COM (second level) loses to the cone, as the status says.
+    """
+    config, stack, foot, soles = _lift_problem(icub, "quadprog")
+    soles[1].deactivate()
+    sol = stack.solve(config)
+    model, data = icub.model, icub.model.createData()
+    pin.forwardKinematics(model, data, config.q, config.v, sol.qdd)
+    pin.updateFramePlacements(model, data)
+    acc = pin.getFrameAcceleration(model, data, foot.frame_id, pin.LOCAL).vector
+    assert np.abs(acc - foot.acceleration).max() < 1e-8
+    sole = pin.getFrameClassicalAcceleration(model, data, soles[0].frame_id, pin.LOCAL).vector
+    assert np.abs(sole - soles[0].acceleration).max() < 1e-6
+    assert sol.status is Status.DEGRADED and "bounds active" in sol.message and "'com' residual" in sol.message
+
+
+def test_a_stalled_proxqp_level_is_solved_again_by_an_active_set_solver(icub):
+    """The right sole switched back on under the conflicting foot task: proxqp stalled at level 1 (max_iter), and the
+    stack returned its clipped unbounded fallback ("infeasible"); now quadprog/daqp re-solve that QP when installed.
+    """
+    if not {"quadprog", "daqp"} & set(installed_solvers()):
+        pytest.skip("no active-set solver installed")
+    config, stack, _, soles = _lift_problem(icub, "proxqp")
+    soles[1].deactivate()
+    stack.solve(config)
+    soles[1].activate()
+    sol = stack.solve(config)
+    assert sol.status is not Status.INFEASIBLE, sol.message
+    model, data = icub.model, icub.model.createData()
+    pin.forwardKinematics(model, data, config.q, config.v, sol.qdd)
+    pin.updateFramePlacements(model, data)
+    for c in soles:
+        acc = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
+        assert np.abs(acc - c.acceleration).max() < 1e-6

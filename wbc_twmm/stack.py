@@ -855,8 +855,8 @@ class TaskStack:
                         break  # a later step failed: keep the last solved one
                     moved = np.abs(z_next[:n] - z[:n]).max()
                     z, name = z_next, name_next
-                    if moved <= 1e-12 * (1.0 + np.abs(z[:n]).max()):
-                        break
+                    if moved <= 1e-12 * (1.0 + np.abs(z[:n]).max()) or not _binds(z, hard):
+                        break  # converged, or no bound binds (the move was the solver's tolerance, not a bias)
             if ok and not math.isfinite(float(z @ z)):
                 ok, name = False, f"{name} with a non-finite solution"
             if not ok:
@@ -1085,6 +1085,21 @@ _RESCUE_SOLVERS = ("quadprog", "daqp")
 
 _PROXIMAL_STEPS = 4
 """At most this many proximal re-solves per QP level when a bound moved its optimum off the tie-break target."""
+
+
+def _binds(z: np.ndarray, hard: _Hard) -> bool:
+    """Whether an inequality or a (non-fixed) variable bound is at zero slack (≤ 1e-9 relative) at ``z``."""
+    if hard.lb is not None:
+        tol = 1e-9 * (1.0 + np.abs(z))
+        free = hard.lb < hard.ub
+        if (free & ((z - hard.lb <= tol) | (hard.ub - z <= tol))).any():
+            return True
+    if hard.C is not None:
+        row = hard.C @ z
+        tol = 1e-9 * (1.0 + np.abs(row))
+        if ((row - hard.l <= tol) | (hard.u - row <= tol)).any():
+            return True
+    return False
 
 
 def _objective_scale(A: np.ndarray) -> float:
