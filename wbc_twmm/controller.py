@@ -101,6 +101,11 @@ class ControllerState:
     stack_status: str
 
 
+LOG_ROW = (("cog_command", 2), ("cog_measured", 2), ("x_cmd", 1), ("x_wheel", 1), ("tau_reac", 3))
+"""The :class:`ControllerState` fields a log row keeps, in the order (and widths) of
+:meth:`WholeBodyController.write_log_row`."""
+
+
 class WholeBodyController:
     """Balancing, COG tracking and RRC vibration suppression of the two-wheel mobile manipulator.
 
@@ -204,6 +209,9 @@ class WholeBodyController:
             k.block("QDD"),
             np.array([k.WHEEL_ACC, k.X_CMD, k.X_WHEEL]),
         )
+        at = np.arange(k.SIZE)
+        cog, command, tau, _, scalars = self._state_slices
+        self._log_index = np.concatenate([at[command], at[cog], scalars[1:], at[tau]])  # LOG_ROW's order
 
     def _build_buffer(self, robot: TwmmRobot, model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
         """The fused tick's parameter/state/work buffer and index array (layout: :mod:`._controller_kernels`)."""
@@ -356,6 +364,13 @@ class WholeBodyController:
             )
             self._last = (self._ticks, state)
         return state
+
+    def write_log_row(self, row: np.ndarray) -> None:
+        """Write the last tick's :data:`LOG_ROW` fields into ``row`` (9 floats), straight from the tick's buffer.
+
+        The values are :attr:`last`'s, without building a :class:`ControllerState` (the closed loop's log).
+        """
+        np.take(self._buffer, self._log_index, out=row)
 
     def _start(self, m: Measurement) -> None:
         """First tick: calibrate τint's static error and start the observers at rest with the measured currents.

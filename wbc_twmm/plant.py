@@ -275,6 +275,9 @@ class Plant:
         self._buffer[plates:] = self.terrain.plate_array.ravel()
         self._currents = self._params[_kernels.P_CURRENTS : _kernels.P_CURRENTS + 4]  # arm 1-3, wheel [A]
         self._arm_current = self._currents[:3]
+        self._truth_index = np.concatenate(  # write_truth_row's entries of the buffer: state, currents, contact
+            [np.arange(state, params), params + _kernels.P_CURRENTS + np.arange(4), work + 2 * nv + 3 + np.arange(4)]
+        )
         h, acc = float(dt), np.zeros(nv)
         self._forces = _kernels.entry_point(_kernels.forces, self._buffer, self._wheel_force, h)
         self._integrate = _kernels.entry_point(_kernels.integrate, self._buffer, acc, h)
@@ -478,17 +481,18 @@ class Plant:
         """Length of a :meth:`write_truth_row` row."""
         return self._state.size + 9  # the state, then the 4 currents, 4 contact entries and t
 
+    def state_is_finite(self) -> bool:
+        """Whether every state entry (q, θm, v, θ̇m) is finite (an overflowing square sum counts as not)."""
+        return math.isfinite(self._state @ self._state)
+
     def write_truth_row(self, out: np.ndarray) -> None:
         """Copy the simulator's raw state into ``out`` (shape (truth_row_size,)), cheaply, e.g. once per tick.
 
         Layout: [q, θm, v, θ̇m, arm currents (3), wheel current, F_x, F_z, slip, penetration, t]. Turn rows into
         ground-truth quantities with :meth:`truth_from_rows`.
         """
-        n = self._state.size
-        out[:n] = self._state
-        out[n : n + 4] = self._currents
-        out[n + 4 : n + 8] = self._contact
-        out[n + 8] = self.t
+        np.take(self._buffer, self._truth_index, out=out[:-1])
+        out[-1] = self.t
 
     def truth_from_rows(self, rows: np.ndarray) -> dict[str, np.ndarray]:
         """Ground truth of :meth:`write_truth_row` rows, each field of :class:`GroundTruth` as an array over rows.

@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from .controller import SensorFault, WholeBodyController
+from .controller import LOG_ROW, SensorFault, WholeBodyController
 from .enhanced import EnhancedController
 from .logs import RunLog
 from .plant import Command, Plant
@@ -65,42 +66,62 @@ _TRUTH_KEYS = {  # log key: field of Plant.truth_from_rows (and a column selecti
 }
 
 
+_ESTIMATE_KEYS = {  # ControllerState field (controller.LOG_ROW): log key
+    "cog_command": "cog_cmd",
+    "cog_measured": "cog_measured",
+    "x_cmd": "x_wheel_cmd",
+    "x_wheel": "x_wheel_measured",
+    "tau_reac": "tau_reac_est",
+}
+
+
 class _Recorder:
     """Preallocated log rows (one per control tick): the plant's raw state now, its ground truth after the run.
 
-    Per tick only copies are made (the plant's :meth:`~wbc_twmm.plant.Plant.write_truth_row` and the controller's
-    estimates); :meth:`trimmed` turns the raw rows into the truth arrays with the plant's own model, so that a tick
-    costs no kinematics.
+    Per tick only copies are made (the plant's :meth:`~wbc_twmm.plant.Plant.write_truth_row`, the controller's
+    :meth:`~wbc_twmm.controller.WholeBodyController.write_log_row`, or its ``last`` for a controller without that
+    method, and the command); :meth:`trimmed` turns the raw rows into the truth arrays with the plant's own model,
+    so that a tick costs no kinematics.
     """
 
-    def __init__(self, rows: int, plant: Plant) -> None:
+    def __init__(self, rows: int, plant: Plant, controller: WholeBodyController | EnhancedController) -> None:
         self._plant = plant
         self.raw = np.zeros((rows, plant.truth_row_size))
-        widths = {"cog_cmd": 2, "cog_measured": 2, "tau_reac_est": 3, "command": 4}
-        keys = ("cog_cmd", "cog_measured", "x_wheel_cmd", "x_wheel_measured", "tau_reac_est", "command")
-        self.arrays = {k: np.zeros((rows, widths[k])) if k in widths else np.zeros(rows) for k in keys}
+        self.estimates = np.zeros((rows, sum(width for _, width in LOG_ROW)))
+        self.commands = np.zeros((rows, 4))
+        write = getattr(controller, "write_log_row", None)
+        self._write_estimates = write if write is not None else partial(_write_last, controller)
         self.count = 0
 
-    def record(self, plant: Plant, controller: WholeBodyController, command: Command) -> None:
-        state, a, i = controller.last, self.arrays, self.count
+    def record(self, plant: Plant, command: Command) -> None:
+        i = self.count
         plant.write_truth_row(self.raw[i])
-        a["cog_cmd"][i] = state.cog_command
-        a["cog_measured"][i] = state.cog_measured
-        a["x_wheel_cmd"][i] = state.x_cmd
-        a["x_wheel_measured"][i] = state.x_wheel
-        a["tau_reac_est"][i] = state.tau_reac
-        row = a["command"][i]
+        self._write_estimates(self.estimates[i])
+        row = self.commands[i]
         row[:3] = command.arm_currents
         row[3] = command.wheel_current
         self.count += 1
 
     def trimmed(self) -> dict[str, np.ndarray]:
-        truth = self._plant.truth_from_rows(self.raw[: self.count])
-        arrays = {k: v[: self.count].copy() for k, v in self.arrays.items()}
+        n = self.count
+        truth = self._plant.truth_from_rows(self.raw[:n])
+        arrays, start = {"command": self.commands[:n].copy()}, 0
+        for name, width in LOG_ROW:
+            columns = self.estimates[:n, start : start + width]
+            arrays[_ESTIMATE_KEYS[name]] = columns.copy() if width > 1 else columns[:, 0].copy()
+            start += width
         for key, (field, columns) in _TRUTH_KEYS.items():
             value = truth[field]
             arrays[key] = value.copy() if columns is None else value[:, columns].copy()
         return {k: arrays[k] for k in _LOG_KEYS}
+
+
+def _write_last(controller: WholeBodyController | EnhancedController, row: np.ndarray) -> None:
+    """``controller.last``'s :data:`~wbc_twmm.controller.LOG_ROW` fields into ``row``."""
+    state, start = controller.last, 0
+    for name, width in LOG_ROW:
+        row[start : start + width] = getattr(state, name)
+        start += width
 
 
 def _require_number(name: str, value: object) -> None:
@@ -201,7 +222,7 @@ def simulate(
     if substeps < 1 or abs(substeps * plant.dt - period) > 1e-9 * period:
         raise ValueError(f"control period {period} s is not a whole number of physics steps of {plant.dt} s")
     ticks = log_rows(duration, period, plant.truth_row_size)
-    recorder = _Recorder(ticks, plant)
+    recorder = _Recorder(ticks, plant, controller)
     status, detail = "completed", ""
     bar = tqdm(total=ticks, desc=progress if isinstance(progress, str) else "simulating", disable=not progress)
     body = plant.robot.joints["body"].idx_q
@@ -213,11 +234,11 @@ def simulate(
                 status, detail = "sensor_fault", str(fault)
                 break
             plant.advance(command, substeps)
-            recorder.record(plant, controller, command)
+            recorder.record(plant, command)
             if on_tick is not None:
                 on_tick(plant, controller)
             bar.update()
-            if not math.isfinite(float(plant.q @ plant.q) + float(plant.v @ plant.v)):  # NaN/inf anywhere
+            if not plant.state_is_finite():  # NaN/inf anywhere
                 status, detail = "nonfinite", f"non-finite state at t = {plant.t:.4f} s"
                 break
             if abs(plant.q[body]) > fall_limit:
