@@ -198,6 +198,12 @@ class WholeBodyController:
         self._body = model.getJointId("body")
         self._com, self._origin = self._jac_data.com[self._body], self._jac_data.oMi[self._body].translation  # views
         self._no_drift = np.zeros(2)
+        task = self._cog_task
+        if not (task.root_id == task.origin_id == self._body and task.dim == 2):
+            raise ValueError("the COG task must be the body subtree's COM relative to the body, on two axes")
+        self._drift_data, self._zero_acceleration, self._cog_rows = model.createData(), np.zeros(model.nv), task._rows
+        self._drift_rotation = self._drift_data.oMi[self._body].rotation  # views, written by each pass
+        self._drift_acom = self._drift_data.acom[self._body]
         self._buffer, self._indices = self._build_buffer(robot, model)
         self._ticks = 0
         self._status = Status.SOLVED.value
@@ -326,8 +332,7 @@ class WholeBodyController:
             B[k.QP_SHORTCUT] = self._stack._qp_shortcut  # the stack's own option: solve every tick when it is off
         drift = self._no_drift
         if self.method == "nullspace":  # eq 28's J̇·v (the paper's eq 31 leaves it out)
-            self._config.update(q, v)
-            drift = np.ascontiguousarray(self._cog_task.drift_at(self._config))
+            drift = self._cog_drift(q, v)
         outcome = k.back(self._com, self._origin, jac, origin_jac, drift, B, ix, q, v)
         if outcome == k.FAST:
             self._status = "solved"
@@ -336,6 +341,18 @@ class WholeBodyController:
         self._ticks += 1
         out = B[k.OUT : k.OUT + 4]
         return Command(out[:3].copy(), float(out[3]))
+
+    def _cog_drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """J̇·v of the COG task (eq 28) on its axes [m/s²], from one ``pin.centerOfMass`` pass at q̈ = 0.
+
+        The body subtree's COM acceleration less the body origin's: what :meth:`CoMTask.drift_at` reads through a
+        :class:`Configuration`, here without that object's state update and checks (q, v come from the tick).
+        """
+        model, data = self._model, self._drift_data
+        pin.centerOfMass(model, data, q, v, self._zero_acceleration, True)
+        acc = self._drift_rotation.dot(self._drift_acom)  # Pinocchio 4 keeps the subtree's acom in the joint's frame
+        acc -= pin.getClassicalAcceleration(model, data, self._body, pin.LOCAL_WORLD_ALIGNED).linear
+        return acc[self._cog_rows]
 
     def _solve_with_stack(self) -> None:
         """Solve this tick's stack on the general path (damping or an active bound), then the wheel and currents."""
