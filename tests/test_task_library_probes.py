@@ -212,3 +212,33 @@ def test_a_stalled_proxqp_level_is_solved_again_by_an_active_set_solver(icub):
     for c in soles:
         acc = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
         assert np.abs(acc - c.acceleration).max() < 1e-6
+
+
+def test_standing_with_no_bound_binding_meets_the_priorities_exactly(icub):
+    """The contact QP met the COM primary only to proxqp's tolerance (1.1e-8 m/s² at worst over icub's 1.5 s sway).
+
+    When the analytic hierarchy with its least-norm forces meets every equality and inequality it is the QP
+    hierarchy's optimum, now returned without the solver: the COM residual, recomputed with
+    pin.centerOfMass(q, v, q̈), is at rounding level, and the solver (qp_shortcut=False) finds the same q̈.
+    """
+    model = icub.model
+    data = model.createData()
+    q, v = icub.q0.copy(), np.zeros(model.nv)
+    answers = []
+    for shortcut in (True, False):
+        com = CoMTask(model, kp=100.0, kd=20.0)
+        com.set_target(pin.centerOfMass(model, data, q) + [0.0, 0.01, -0.005])
+        posture = PostureTask(model, kp=10.0, kd=6.0)
+        posture.set_target(q[7:])
+        soles = [PlaneContact(model, f, length=0.10, width=0.05, mu=0.5) for f in ICUB_SOLES]
+        tau_max = np.where(model.effortLimit[6:] > 0.0, model.effortLimit[6:], 100.0)
+        dyn = Dynamics(actuated=icub.actuated_joints, tau_max=tau_max, passive=("root_joint",))
+        stack = TaskStack(model, [com, posture], method="qp", dynamics=dyn, contacts=soles, qp_shortcut=shortcut)
+        sol = stack.solve(Configuration(model, q, v))
+        assert sol.status is Status.SOLVED, sol.message
+        pin.centerOfMass(model, data, q, v, sol.qdd)
+        residual = np.abs(data.acom[0] - com.acceleration).max()
+        answers.append((sol.qdd.copy(), residual))
+    (exact, res_exact), (solver, _) = answers
+    assert res_exact < 1e-11
+    assert np.abs(exact - solver).max() < 1e-6

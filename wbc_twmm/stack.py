@@ -286,8 +286,10 @@ class TaskStack:
         solver: the QP back-end, ``"proxqp"`` (warm-started proxsuite, the default) or any installed ``qpsolvers``
             solver by name (:func:`~wbc_twmm.tasks.solvers.installed_solvers`).
         qp_shortcut: let "qp" and "qp-paper" return the analytic solution without calling the solver when it is
-            provably the QP's optimum (no dynamics, no ``movable_joints``, no damping, within the bounds; the
-            argument is in :meth:`_qp_solve`). ``False`` always runs the solver (tests, comparisons).
+            provably the QP's optimum (no ``movable_joints``, no damping, within the bounds; with dynamics, the
+            analytic forces meeting the passive rows and every torque, cone and CoP row too; the argument is in
+            :meth:`_qp_solve` and :meth:`_analytic_is_optimal`). ``False`` always runs the solver (tests,
+            comparisons).
 
     Raises:
         ValueError: bad method, a task twice, a task's joints outside the stack's, bad weights or limits, an
@@ -778,9 +780,9 @@ class TaskStack:
         # within the bounds, each bounded QP reaches the unbounded optimum, so its equalities for the levels below
         # are the unbounded ones; the last QP then has x as its unique minimiser (least squares optimal, tie-break
         # term zero). So x is the QP hierarchy's answer, obtained without calling the solver.
-        if self._qp_shortcut and self._analytic_is_optimal(dyn, targets[-1], hard.lb, hard.ub):
-            return targets[-1], self._zero_forces, Status.SOLVED
         forces = self._analytic_forces(dyn, targets[-1]) / self._force_unit if self.contacts else self._zero_forces
+        if self._qp_shortcut and self._analytic_is_optimal(dyn, targets[-1], hard.lb, hard.ub, hard, forces):
+            return targets[-1], forces * self._force_unit, Status.SOLVED
         return self._sequential_qps(targets, forces, hard, dyn, notes)
 
     def _qp_paper(self, dyn, hard: _Hard, notes: list[str]) -> tuple[np.ndarray, np.ndarray, Status]:
@@ -962,11 +964,37 @@ class TaskStack:
         u = np.linalg.lstsq(A @ Z[:n], b - A @ z0[:n], rcond=None)[0]
         return z0[:n] + Z[:n] @ u
 
-    def _analytic_is_optimal(self, dyn, x: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> bool:
-        """Whether the strict-priority solution ``x`` is the hierarchical QP's solution (see :meth:`_qp_solve`)."""
-        if dyn is not None or any(len(lv.excluded) or lv.damped for lv in self.levels):
+    def _analytic_is_optimal(
+        self,
+        dyn,
+        x: np.ndarray,
+        lb: np.ndarray | None,
+        ub: np.ndarray | None,
+        hard: _Hard | None = None,
+        forces: np.ndarray | None = None,
+    ) -> bool:
+        """Whether the strict-priority solution ``x`` is the hierarchical QP's solution (see :meth:`_qp_solve`).
+
+        With dynamics, z = (x, φ) with φ the analytic forces (least-norm, balancing the passive rows) must also meet
+        the equalities (passive dynamics, contact accelerations, to 1e-9) and every inequality: each level's
+        objective is then at its unbounded minimum at x, and the tie-breaks (toward x and φ) are zero there, so z is
+        every level's unique optimum (how the contact QP of a humanoid standing, no bound binding, gets its
+        answer exactly, without the solver's 1e-10 tolerance on the priorities).
+        """
+        if any(len(lv.excluded) or lv.damped for lv in self.levels):
             return False
-        return lb is None or bool(np.all((lb <= x) & (x <= ub)))
+        if dyn is None:
+            return lb is None or bool(np.all((lb <= x) & (x <= ub)))
+        if hard is None or forces is None:
+            return False
+        z = np.concatenate([x, forces])
+        if hard.E is not None and np.abs(hard.E @ z - hard.e).max() > 1e-9 * (1.0 + np.abs(hard.e).max()):
+            return False
+        if hard.C is not None:
+            row = hard.C @ z
+            if not np.all((hard.l <= row) & (row <= hard.u)):
+                return False
+        return hard.lb is None or bool(np.all((hard.lb <= z) & (z <= hard.ub)))
 
     def _fallback(self, name: str, level: int, dyn, hard: _Hard, notes: list[str]):
         x = self._nullspace(None, self._analytic_levels())
