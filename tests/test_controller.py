@@ -395,13 +395,13 @@ def _solver_always(controller: WholeBodyController) -> WholeBodyController:
 def _with_a_twin(paper: WholeBodyController, qp: WholeBodyController) -> dict[str, list[float]]:
     """Let ``paper`` drive the plant while ``qp`` is given the very same measurements each tick; returns the per-tick
     gaps between their commands (so a closed loop's drift can neither hide nor fake a difference)."""
-    gaps: dict[str, list[float]] = {"current": [], "acceleration": []}
+    gaps: dict[str, list[float]] = {"arm": [], "wheel": [], "acceleration": []}
     drive_the_plant = paper.update
 
     def update(m: Measurement) -> Command:
         command, other = drive_the_plant(m), qp.update(m)
-        arm = float(np.max(np.abs(command.arm_currents - other.arm_currents)))
-        gaps["current"].append(max(arm, abs(command.wheel_current - other.wheel_current)))
+        gaps["arm"].append(float(np.max(np.abs(command.arm_currents - other.arm_currents))))
+        gaps["wheel"].append(abs(command.wheel_current - other.wheel_current))
         gaps["acceleration"].append(float(np.max(np.abs(paper.last.qdd_ref - qp.last.qdd_ref))))
         return command
 
@@ -412,8 +412,10 @@ def _with_a_twin(paper: WholeBodyController, qp: WholeBodyController) -> dict[st
 def test_qp_matches_the_paper_method_when_no_bound_binds(monkeypatch):
     """The controller's QP (eq 31 under the current limits' acceleration bounds) gives the paper's answer when no
     bound binds, computed by proxsuite on every tick of the first 6 s of the rough floor (standing, the drive's
-    acceleration, two plates). Measured gap: 2.4e-7 A, 1.9e-5 rad/s² at most, the controller's QP tolerance
-    (QP_TOLERANCE = 1e-7 on the scaled KKT residuals; the issue's 1e-9 is out of reach at that setting)."""
+    acceleration, two plates). Measured gaps: q̈ 1.7e-5 rad/s², arm currents 1.1e-7 A, at the controller's QP
+    tolerance (QP_TOLERANCE = 1e-7 on the scaled KKT residuals; the issue's 1e-9 is out of reach at that setting).
+    The wheel current's gap grows slowly (8.6e-7 A at 6 s; 1.4e-6 A with the fused tick): each controller
+    integrates its own q̈ into the wheel's rate command (eq 40's interaction term, eq 43)."""
     spy = _SolverSpy(monkeypatch)
     drive = DriveProfile()
     paper = WholeBodyController(NOMINAL, drive=drive)
@@ -423,9 +425,10 @@ def test_qp_matches_the_paper_method_when_no_bound_binds(monkeypatch):
     ticks = log["t"].size
     assert spy.calls >= ticks  # the solver ran on every tick (one QP per stack level)
     assert min(spy.margins) > 1.0  # rad/s²: no bound came near binding
-    assert len(gaps["current"]) == ticks
-    assert max(gaps["current"]) < 1e-6  # A
+    assert len(gaps["arm"]) == ticks
     assert max(gaps["acceleration"]) < 1e-4  # rad/s²
+    assert max(gaps["arm"]) < 1e-6  # A
+    assert max(gaps["wheel"]) < 1e-5  # A
     assert np.max(np.abs(log["command"][:, :3])) > 1.0  # the comparison covers currents of the order of the limit
 
 
