@@ -291,7 +291,7 @@ class Plant:
         self._stiffness = np.array([a.stiffness for a in p.arm])
         self._rotor_inertia = np.array([a.rotor_inertia for a in p.arm])
         self._arm_kt = np.array([a.torque_constant for a in p.arm])
-        self._arm_limit = np.array([a.current_limit for a in p.arm])
+        self._arm_limits = tuple(float(a.current_limit) for a in p.arm)
         self._rng = np.random.default_rng(self.sensors.seed)
         self._set_sensor_model(self.sensors)
         self._last_command: Command | None = None
@@ -356,10 +356,15 @@ class Plant:
             ValueError: a current that is not finite (the amplifier would be asked for nonsense).
         """
         arm = np.asarray(command.arm_currents, dtype=float)
-        if arm.shape != (3,) or not np.all(np.isfinite(arm)) or not math.isfinite(command.wheel_current):
+        if arm.shape != (3,):
             raise ValueError(f"command currents must be finite, arm shape (3,): got {command!r}")
-        np.clip(arm, -self._arm_limit, self._arm_limit, out=self._arm_current)
-        self._currents[3] = min(max(float(command.wheel_current), -self._wheel_limit), self._wheel_limit)
+        a1, a2, a3 = arm.tolist()
+        isfinite = math.isfinite
+        if not (isfinite(a1) and isfinite(a2) and isfinite(a3) and isfinite(command.wheel_current)):
+            raise ValueError(f"command currents must be finite, arm shape (3,): got {command!r}")
+        (l1, l2, l3), currents = self._arm_limits, self._currents  # saturation: clip to ±limit
+        currents[0], currents[1], currents[2] = min(max(a1, -l1), l1), min(max(a2, -l2), l2), min(max(a3, -l3), l3)
+        currents[3] = min(max(float(command.wheel_current), -self._wheel_limit), self._wheel_limit)
         self._last_command = command
 
     def step(self, command: Command | None = None, dt: float | None = None) -> None:
