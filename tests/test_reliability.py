@@ -122,9 +122,9 @@ def wait_for(condition: Callable[[], bool], proc: subprocess.Popen, what: str, t
         time.sleep(0.002)
 
 
-def main_job(out: Path, *options: str, importtime: bool = False) -> subprocess.Popen:
+def main_job(out: Path, *options: str, importtime: bool = False, duration: str = DURATION) -> subprocess.Popen:
     flags = ["-X", "importtime"] if importtime else []
-    argv = [sys.executable, *flags, str(EXAMPLE), "--out", str(out), "--duration", DURATION, *options]
+    argv = [sys.executable, *flags, str(EXAMPLE), "--out", str(out), "--duration", duration, *options]
     return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
 
 
@@ -407,7 +407,10 @@ def test_an_interrupted_run_keeps_the_earlier_set_whole(earlier, tmp_path, stage
     shutil.copytree(earlier, out)
     before = digest(out)
     progress = () if stage == "simulation" else ("--no-progress",)
-    proc = main_job(out, *progress, importtime=stage == "imports")
+    # A run long enough that the signal lands while it simulates (the fast path runs 0.4 s in a blink); it is
+    # stopped at its first percent, so the length costs nothing.
+    duration = "8" if stage == "simulation" else DURATION
+    proc = main_job(out, *progress, importtime=stage == "imports", duration=duration)
     err = Reader(proc.stderr)
     wait_for(STAGES[stage](proc, err, out), proc, f"the {stage} stage")
     proc.send_signal(sig)
