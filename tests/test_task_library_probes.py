@@ -240,5 +240,7 @@ def test_standing_with_no_bound_binding_meets_the_priorities_exactly(icub):
         residual = np.abs(data.acom[0] - com.acceleration).max()
         answers.append((sol.qdd.copy(), residual))
     (exact, res_exact), (solver, _) = answers
-    assert res_exact < 1e-11
+    # rounding level of the 35-dof dense chain for |ẍ| ≈ 1 m/s²: 2.3e-12 or 2.0e-11 measured, as the BLAS thread count
+    # changes the summation order (the shortcut's test then also decides differently; proxqp's own tolerance is 1e-8)
+    assert res_exact < 1e-10
     assert np.abs(exact - solver).max() < 1e-6
