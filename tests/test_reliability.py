@@ -111,15 +111,16 @@ class Reader:
         return self.text
 
 
-def wait_for(condition: Callable[[], bool], proc: subprocess.Popen, what: str, timeout: float = 180.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition():
+def wait_for(condition: Callable[[], bool], proc: subprocess.Popen, what: str, polls: int = 90_000) -> None:
+    """Poll ``condition`` every 2 ms (a bounded count of polls, no clock read) while the run lives."""
+    for _ in range(polls):
+        if condition():
+            return
         if proc.poll() is not None:
             pytest.fail(f"the run ended (status {proc.returncode}) before {what}")
-        if time.monotonic() > deadline:
-            proc.kill()
-            pytest.fail(f"no {what} within {timeout} s")
         time.sleep(0.002)
+    proc.kill()
+    pytest.fail(f"no {what} after {polls} polls")
 
 
 def main_job(out: Path, *options: str, importtime: bool = False, duration: str = DURATION) -> subprocess.Popen:
