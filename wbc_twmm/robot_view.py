@@ -17,10 +17,6 @@ SIGTERM, and by itself when orphaned). The replay page is built without any serv
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,20 +25,10 @@ import meshcat
 import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
-import zmq
-from meshcat.animation import Animation
 from pinocchio.visualize import MeshcatVisualizer
 
 from .logs import atomic_write_text
-from .viewer import (
-    _OPEN_VIEWERS,
-    DEFAULT_FPS,
-    _install_hooks,
-    _OfflineWindow,
-    _read_server_urls,
-    _stop_process_group,
-    frame_indices,
-)
+from .viewer import DEFAULT_FPS, _animated_page, _LoopbackView, _OfflineWindow, frame_indices
 
 __all__ = ["MARKER_COLORS", "RobotView", "replay_page", "save_replay_page"]
 
@@ -59,7 +45,6 @@ _FLOOR_SIZE = 4.0  # [m], a square around the robot, its top face at z = 0
 _FLOOR_THICKNESS = 0.01  # [m]
 _CAMERA_OFFSET = np.array([0.35, -1.0, 0.3])
 """Camera position relative to the view centre, per unit of viewing distance (from the front-left, -y, above)."""
-_REPLY_TIMEOUT_MS = 5000
 
 
 class _Scene:
@@ -191,12 +176,7 @@ def replay_page(
     scene.draw(vis, *sample(0))  # the pose before playing (and the meshes' scales, which animations keep)
     for name in tracks:
         vis[f"{_MARKER_NODE}/{name}"].set_property("visible", True)
-    animation = Animation(default_framerate=fps)
-    for i in frame_indices(t, fps):
-        with animation.at_frame(vis, float((t[i] - t[0]) * fps)) as frame:  # key times in frames of the clip
-            scene.draw(frame, *sample(int(i)))
-    vis.set_animation(animation, play=True, repetitions=1)
-    return vis.static_html()
+    return _animated_page(vis, vis, t, frame_indices(t, fps), fps, lambda frame, i: scene.draw(frame, *sample(i)))
 
 
 def save_replay_page(
@@ -206,12 +186,12 @@ def save_replay_page(
     return atomic_write_text(path, replay_page(model, visual_model, t, q, **kwargs))
 
 
-class RobotView:
+class RobotView(_LoopbackView):
     """Live Meshcat view of any robot, with its own Meshcat server bound to 127.0.0.1.
 
-    The server is :func:`wbc_twmm.viewer._serve_on_loopback` in a subprocess of its own process group; it is
-    stopped by :meth:`close`, by leaving the ``with`` block, at interpreter exit and on SIGTERM (the two-wheel
-    viewer's hooks), and stops itself within 0.5 s if this process is killed outright.
+    The server, its start, its stop (on :meth:`close`, leaving the ``with`` block, at interpreter exit, on SIGTERM,
+    and by itself when orphaned) and the frame throttle of :meth:`maybe_display` are the two-wheel viewer's
+    (:class:`wbc_twmm.viewer._LoopbackView`, whose ``url`` and ``server_pid`` it has).
 
     Args:
         model: the Pinocchio model.
@@ -219,11 +199,9 @@ class RobotView:
         markers: names of the marker spheres that :meth:`display` may place (hidden until given a position).
         fps: frame rate of :meth:`maybe_display`, in simulated time [1/s].
         q0: the configuration shown first and aimed at (the camera stays; default: the neutral configuration).
-
-    Attributes:
-        url: the page to open in a browser (``http://127.0.0.1:<port>/static/``).
-        server_pid: process id of the server (it leads its own process group).
     """
+
+    _NAME = "robot view"
 
     def __init__(
         self,
@@ -234,46 +212,15 @@ class RobotView:
         fps: float = DEFAULT_FPS,
         q0: Any = None,
     ) -> None:
-        if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0.0):
-            raise ValueError(f"fps must be positive and finite, got {fps!r}")
+        super().__init__(fps)
         self._scene = _Scene(model, visual_model, markers)
-        self._fps = float(fps)
-        self._t0 = 0.0
-        self._last_t: float | None = None
-        self._next_t = 0.0
-        self._visible = dict.fromkeys(self._scene.markers, False)
-        _install_hooks()
-        self._stderr = tempfile.TemporaryFile()
-        code = f"from wbc_twmm.viewer import _serve_on_loopback; _serve_on_loopback({os.getpid()})"
-        self._proc: subprocess.Popen | None = subprocess.Popen(
-            [sys.executable, "-c", code],
-            stdout=subprocess.PIPE,
-            stderr=self._stderr,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        _OPEN_VIEWERS.add(self)  # closed by the viewer's atexit and SIGTERM hooks like a LiveViewer
-        try:
-            zmq_url, self.url = _read_server_urls(self._proc, self._stderr)
-            self._proc.stdout.close()
-            self.server_pid = self._proc.pid
-            self._vis = meshcat.Visualizer(zmq_url=zmq_url)
-            socket = self._vis.window.zmq_socket
-            socket.setsockopt(zmq.RCVTIMEO, _REPLY_TIMEOUT_MS)
-            socket.setsockopt(zmq.SNDTIMEO, _REPLY_TIMEOUT_MS)
-            socket.setsockopt(zmq.LINGER, 0)
-            self._vis.delete()
+
+        def load() -> None:
             start = pin.neutral(model) if q0 is None else self._scene.check(q0, None)[0]
             self._scene.load(self._vis, start)
             self.display(start)
-        except BaseException:
-            self.close()
-            raise
 
-    @property
-    def is_open(self) -> bool:
-        """True until :meth:`close`."""
-        return self._proc is not None
+        self._start(load)
 
     def display(self, q: Any, markers: Mapping[str, Any] | None = None) -> None:
         """Show configuration ``q`` (nq,) and the given markers (name → world position (3,) [m]); others hidden.
@@ -281,54 +228,11 @@ class RobotView:
         Costs about 1 ms per moving body (a local ZeroMQ round trip each): use :meth:`maybe_display` in a loop.
 
         Raises:
-            ValueError: bad ``q`` or marker; RuntimeError: the view is closed or its server does not answer.
+            ValueError: bad ``q`` or marker; RuntimeError: the view is closed; ViewerError (a RuntimeError): its
+            server has stopped or does not answer.
         """
-        if self._proc is None:
-            raise RuntimeError("the robot view is closed")
+        self._require_open()
         q, points = self._scene.check(q, markers)
-        try:
-            for name, shown in self._visible.items():
-                if (name in points) != shown:
-                    self._visible[name] = name in points
-                    self._vis[f"{_MARKER_NODE}/{name}"].set_property("visible", name in points)
+        with self._sending():
+            self._set_visible({f"{_MARKER_NODE}/{name}": name in points for name in self._scene.markers})
             self._scene.draw(self._vis, q, points)
-        except zmq.Again as err:
-            raise RuntimeError(f"the meshcat server (pid {self.server_pid}) does not answer") from err
-
-    def maybe_display(self, t: float, q: Any, markers: Mapping[str, Any] | None = None) -> bool:
-        """:meth:`display` for the first sample at or after each frame time t0 + k/fps of simulated time [s].
-
-        Returns:
-            Whether a frame was sent.
-        """
-        if self._last_t is not None and self._last_t <= t < self._next_t:
-            return False
-        if self._last_t is None or t < self._last_t:
-            self._t0 = t
-        self.display(q, markers)
-        self._last_t = t
-        self._next_t = self._t0 + (math.floor((t - self._t0) * self._fps + 1e-9) + 1) / self._fps
-        return True
-
-    def close(self) -> None:
-        """Stop the server (its whole process group) and release the connection. Safe to call twice."""
-        proc, self._proc = self._proc, None
-        _OPEN_VIEWERS.discard(self)
-        vis = getattr(self, "_vis", None)
-        if vis is not None:
-            vis.window.zmq_socket.close(linger=0)
-        if proc is not None:
-            _stop_process_group(proc)
-            if proc.stdout is not None and not proc.stdout.closed:
-                proc.stdout.close()
-        self._stderr.close()
-
-    def __enter__(self) -> RobotView:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        if getattr(self, "_proc", None) is not None:
-            self.close()

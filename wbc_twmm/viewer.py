@@ -23,8 +23,11 @@ Meshcat 0.3.2 pitfalls handled here:
 
 from __future__ import annotations
 
+import abc
 import atexit
+import contextlib
 import math
+import numbers
 import os
 import select
 import signal
@@ -33,10 +36,10 @@ import sys
 import tempfile
 import time
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, Self
 
 import coal
 import meshcat
@@ -294,6 +297,13 @@ def _as_trajectory(
     return t, q, points[0], points[1]
 
 
+def _check_fps(fps: Any) -> float:
+    """``fps`` [1/s] as a float; ValueError naming it unless it is a positive, finite real number."""
+    if not (isinstance(fps, numbers.Real) and math.isfinite(fps) and fps > 0.0):
+        raise ValueError(f"fps must be positive and finite, got {fps!r}")
+    return float(fps)
+
+
 def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     """Samples shown by a replay at ``fps``: the first sample at or after each frame time, plus the last one.
 
@@ -304,8 +314,7 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     Returns:
         Increasing sample indices; never more than one per frame period.
     """
-    if not (math.isfinite(fps) and fps > 0.0):
-        raise ValueError(f"fps must be positive and finite, got {fps!r}")
+    fps = _check_fps(fps)
     n_frames = math.floor((t[-1] - t[0]) * fps + 1e-9) + 1
     frame_times = t[0] + np.arange(n_frames) / fps
     idx = np.minimum(np.searchsorted(t, frame_times - 1e-12, side="left"), t.size - 1)
@@ -357,12 +366,40 @@ def replay_html(
             root[f"cog/{name}"].set_property("visible", False)
     for path, T in scene.poses(q[0], point(cog, 0), point(cog_cmd, 0)).items():  # the pose before playing
         root[path].set_transform(T)
+
+    def draw(frame: meshcat.Visualizer, i: int) -> None:
+        for path, T in scene.poses(q[i], point(cog, i), point(cog_cmd, i)).items():
+            frame[path].set_transform(T)
+
+    return _animated_page(vis, root, t, frames, fps, draw)
+
+
+def _animated_page(
+    vis: meshcat.Visualizer,
+    node: meshcat.Visualizer,
+    t: np.ndarray,
+    frames: np.ndarray,
+    fps: float,
+    draw: Callable[[meshcat.Visualizer, int], None],
+) -> str:
+    """The self-contained page of an offline ``vis`` (:class:`_OfflineWindow`) that plays the samples ``frames``.
+
+    Args:
+        vis: the visualizer, its scene loaded and posed at the first sample.
+        node: the node the animation's paths are relative to.
+        t: sample times [s].
+        frames: the samples shown (:func:`frame_indices`).
+        fps: frames per second of the clip [1/s].
+        draw: ``draw(frame, i)`` sets the transforms of sample ``i`` in the animation frame ``frame``.
+
+    Returns:
+        The HTML document; it plays once at real time and stays on the last frame.
+    """
     animation = Animation(default_framerate=fps)
     for i in frames:
         # Key times are in frames of the clip (meshcat divides them by fps): the samples' own times.
-        with animation.at_frame(root, float((t[i] - t[0]) * fps)) as frame:
-            for path, T in scene.poses(q[i], point(cog, i), point(cog_cmd, i)).items():
-                frame[path].set_transform(T)
+        with animation.at_frame(node, float((t[i] - t[0]) * fps)) as frame:
+            draw(frame, int(i))
     vis.set_animation(animation, play=True, repetitions=1)
     return vis.static_html()
 
@@ -488,7 +525,7 @@ def _stop_process_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
-_OPEN_VIEWERS: weakref.WeakSet[LiveViewer] = weakref.WeakSet()
+_OPEN_VIEWERS: weakref.WeakSet[_LoopbackView] = weakref.WeakSet()
 _previous_sigterm: Any = None
 _atexit_registered = False
 _sigterm_installed = False
@@ -523,56 +560,39 @@ def _install_hooks() -> None:
             pass
 
 
-class LiveViewer:
-    """Live Meshcat view of a running simulation, with its own server on 127.0.0.1.
+class _LoopbackView(abc.ABC):
+    """What every live view shares: its Meshcat server on 127.0.0.1, the frame throttle and the close logic.
 
-    The server (web and ZeroMQ) listens on the loopback address only. It runs in its own process group and is
-    stopped by :meth:`close`, by leaving the ``with`` block (also on an exception), at interpreter exit, and on
-    SIGTERM (the handler then chains to the previous one). If the parent is killed outright (SIGKILL), the server
-    notices within 0.5 s that it has been orphaned and exits.
+    The server is :func:`_serve_on_loopback` in a subprocess that leads its own process group (web and ZeroMQ on
+    the loopback address only). It is stopped by :meth:`close`, by leaving the ``with`` block (also on an
+    exception), at interpreter exit, and on SIGTERM (the handler then chains to the previous one); if this process
+    is killed outright (SIGKILL), the server notices within 0.5 s that it has been orphaned and exits.
 
-    Example::
-
-        with LiveViewer(robot, terrain) as viewer:
-            print(viewer.url)
-            for ...:
-                plant.step(command)
-                viewer.maybe_display(t, q, cog=cog, cog_cmd=cog_cmd)
-
-    Args:
-        robot: the robot.
-        terrain: the plates to draw (a flat floor when ``None``).
-        follow: keep the robot at the view centre (the floor scrolls).
-        fps: frame rate of :meth:`maybe_display`, in simulated time [1/s].
-        x_span: (x_min, x_max) [m] the run is expected to cover (the floor is drawn 5 m beyond it).
+    A subclass calls ``super().__init__(fps)``, builds its scene, then :meth:`_start` with the function that loads
+    the scene into ``self._vis``; its ``display(q, ...)`` checks the view with :meth:`_require_open`, sends its
+    commands inside :meth:`_sending` and shows or hides nodes with :meth:`_set_visible`.
 
     Attributes:
         url: the page to open in a browser (``http://127.0.0.1:<port>/static/``).
         server_pid: process id of the server (it leads its own process group).
     """
 
-    def __init__(
-        self,
-        robot: TwmmRobot,
-        terrain: Terrain | None = None,
-        *,
-        follow: bool = True,
-        fps: float = DEFAULT_FPS,
-        x_span: tuple[float, float] = (0.0, 10.0),
-    ) -> None:
-        if not (math.isfinite(fps) and fps > 0.0):
-            raise ValueError(f"fps must be positive and finite, got {fps!r}")
-        self._scene = _Scene(robot, terrain, x_span, follow)
-        self._nq = robot.model.nq
-        self._fps = fps
+    _NAME = "view"  # named in the error raised by a closed view
+
+    def __init__(self, fps: float) -> None:
+        self._fps = _check_fps(fps)
         self._t0 = 0.0  # frame times are t0 + k / fps
         self._last_t: float | None = None  # simulated time of the last frame sent by maybe_display
         self._next_t = 0.0
-        self._markers_visible = {"actual": False, "command": False}
+        self._visible: dict[str, bool] = {}  # node path -> shown (every node starts hidden)
+        self._proc: subprocess.Popen | None = None
+
+    def _start(self, load: Callable[[], None]) -> None:
+        """Start the server, connect ``self._vis`` to it (clearing the scene), then ``load()``; close on failure."""
         _install_hooks()
         self._stderr = tempfile.TemporaryFile()
         code = f"from wbc_twmm.viewer import _serve_on_loopback; _serve_on_loopback({os.getpid()})"
-        self._proc: subprocess.Popen | None = subprocess.Popen(
+        self._proc = subprocess.Popen(
             [sys.executable, "-c", code],
             stdout=subprocess.PIPE,
             stderr=self._stderr,
@@ -590,11 +610,7 @@ class LiveViewer:
             socket.setsockopt(zmq.SNDTIMEO, _REPLY_TIMEOUT_MS)
             socket.setsockopt(zmq.LINGER, 0)
             self._vis.delete()
-            self._scene.load(self._vis)
-            self._root = self._vis[_ROOT]
-            for name in self._markers_visible:  # hidden until display() is given a position
-                self._root[f"cog/{name}"].set_property("visible", False)
-            self.display(pin.neutral(robot.model))
+            load()
         except BaseException:
             self.close()
             raise
@@ -604,48 +620,45 @@ class LiveViewer:
         """True until :meth:`close`."""
         return self._proc is not None
 
-    def display(self, q: Any, cog: Any = None, cog_cmd: Any = None) -> None:
-        """Show configuration ``q`` (nq,) [m, rad] and the COG markers ((x, z) relative to the axle [m]).
-
-        A marker that is not given is hidden. Costs about 1 ms per call (one local ZeroMQ round trip per moving
-        object, 12 with both markers); call it at ~30 Hz, or use :meth:`maybe_display`.
-
-        Raises:
-            RuntimeError: the viewer is closed.
-            ViewerError: its server has stopped or does not answer within 5 s (the viewer stays open: close it).
-        """
+    def _require_open(self) -> None:
+        """RuntimeError if the view is closed."""
         if self._proc is None:
-            raise RuntimeError("the live viewer is closed")
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self._nq,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be a finite array of shape ({self._nq},), got {q!r}")
-        points = {}
-        for name, value in (("actual", cog), ("command", cog_cmd)):
-            if value is not None:
-                value = np.asarray(value, dtype=float)
-                if value.shape != (2,) or not np.all(np.isfinite(value)):
-                    label = "cog" if name == "actual" else "cog_cmd"
-                    raise ValueError(f"{label} must be a finite (x, z) pair [m], got {value!r}")
-            points[name] = value
+            raise RuntimeError(f"the {self._NAME} is closed")
+
+    @contextlib.contextmanager
+    def _sending(self) -> Iterator[None]:
+        """Around the commands of one frame: ViewerError if the server has stopped, does not answer or is gone."""
         if _has_exited(self._proc):
             raise ViewerError(f"the meshcat server (pid {self.server_pid}) has stopped")
         try:
-            for name, value in points.items():
-                if (value is not None) != self._markers_visible[name]:
-                    self._markers_visible[name] = value is not None
-                    self._root[f"cog/{name}"].set_property("visible", value is not None)
-            for path, T in self._scene.poses(q, points["actual"], points["command"]).items():
-                self._root[path].set_transform(T)
+            yield
         except zmq.Again as err:
             raise ViewerError(f"the meshcat server (pid {self.server_pid}) does not answer") from err
         except zmq.ZMQError as err:
             raise ViewerError(f"the meshcat server (pid {self.server_pid}) is unreachable: {err}") from err
 
-    def maybe_display(self, t: float, q: Any, cog: Any = None, cog_cmd: Any = None) -> bool:
+    def _set_visible(self, nodes: dict[str, bool]) -> None:
+        """Show or hide each node (path under the scene root -> shown) whose visibility changes."""
+        for path, shown in nodes.items():
+            if self._visible.get(path, False) != shown:
+                self._visible[path] = shown
+                self._vis[path].set_property("visible", shown)
+
+    @abc.abstractmethod
+    def display(self, q: Any, *args: Any, **kwargs: Any) -> None:
+        """Show configuration ``q`` (the subclass's markers follow)."""
+
+    def maybe_display(self, t: float, q: Any, *args: Any, **kwargs: Any) -> bool:
         """:meth:`display` for the first sample at or after each frame time t0 + k/fps of simulated time [s].
 
         t0 is the time of the first call (and again after time goes backwards, e.g. a new run), so a run sampled
         at 1 kHz for 1 s shows 31 frames at 30 fps, the same samples as :func:`frame_indices` picks for a replay.
+
+        Args:
+            t: simulated time [s].
+            q: the configuration, as for :meth:`display`.
+            *args: the other arguments of :meth:`display`.
+            **kwargs: its keyword arguments.
 
         Returns:
             Whether a frame was sent.
@@ -654,7 +667,7 @@ class LiveViewer:
             return False
         if self._last_t is None or t < self._last_t:
             self._t0 = t
-        self.display(q, cog, cog_cmd)
+        self.display(q, *args, **kwargs)
         self._last_t = t
         self._next_t = self._t0 + (math.floor((t - self._t0) * self._fps + 1e-9) + 1) / self._fps
         return True
@@ -672,7 +685,7 @@ class LiveViewer:
                 proc.stdout.close()
         self._stderr.close()
 
-    def __enter__(self) -> LiveViewer:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -681,6 +694,79 @@ class LiveViewer:
     def __del__(self) -> None:
         if getattr(self, "_proc", None) is not None:
             self.close()
+
+
+class LiveViewer(_LoopbackView):
+    """Live Meshcat view of a running simulation, with its own server on 127.0.0.1.
+
+    The server, its stop and the frame throttle are :class:`_LoopbackView`'s (with ``url`` and ``server_pid``).
+
+    Example::
+
+        with LiveViewer(robot, terrain) as viewer:
+            print(viewer.url)
+            for ...:
+                plant.step(command)
+                viewer.maybe_display(t, q, cog=cog, cog_cmd=cog_cmd)
+
+    Args:
+        robot: the robot.
+        terrain: the plates to draw (a flat floor when ``None``).
+        follow: keep the robot at the view centre (the floor scrolls).
+        fps: frame rate of :meth:`maybe_display`, in simulated time [1/s].
+        x_span: (x_min, x_max) [m] the run is expected to cover (the floor is drawn 5 m beyond it).
+    """
+
+    _NAME = "live viewer"
+
+    def __init__(
+        self,
+        robot: TwmmRobot,
+        terrain: Terrain | None = None,
+        *,
+        follow: bool = True,
+        fps: float = DEFAULT_FPS,
+        x_span: tuple[float, float] = (0.0, 10.0),
+    ) -> None:
+        super().__init__(fps)
+        self._scene = _Scene(robot, terrain, x_span, follow)
+        self._nq = robot.model.nq
+
+        def load() -> None:
+            self._scene.load(self._vis)
+            self._root = self._vis[_ROOT]
+            for name in ("actual", "command"):  # hidden until display() is given a position
+                self._root[f"cog/{name}"].set_property("visible", False)
+            self.display(pin.neutral(robot.model))
+
+        self._start(load)
+
+    def display(self, q: Any, cog: Any = None, cog_cmd: Any = None) -> None:
+        """Show configuration ``q`` (nq,) [m, rad] and the COG markers ((x, z) relative to the axle [m]).
+
+        A marker that is not given is hidden. Costs about 1 ms per call (one local ZeroMQ round trip per moving
+        object, 12 with both markers); call it at ~30 Hz, or use :meth:`maybe_display`.
+
+        Raises:
+            RuntimeError: the viewer is closed.
+            ViewerError: its server has stopped or does not answer within 5 s (the viewer stays open: close it).
+        """
+        self._require_open()
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._nq,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be a finite array of shape ({self._nq},), got {q!r}")
+        points = {}
+        for name, value in (("actual", cog), ("command", cog_cmd)):
+            if value is not None:
+                value = np.asarray(value, dtype=float)
+                if value.shape != (2,) or not np.all(np.isfinite(value)):
+                    label = "cog" if name == "actual" else "cog_cmd"
+                    raise ValueError(f"{label} must be a finite (x, z) pair [m], got {value!r}")
+            points[name] = value
+        with self._sending():
+            self._set_visible({f"{_ROOT}/cog/{name}": value is not None for name, value in points.items()})
+            for path, T in self._scene.poses(q, points["actual"], points["command"]).items():
+                self._root[path].set_transform(T)
 
 
 def live_view_callback(viewer: LiveViewer, *, real_time: bool = True, warn: Callable[[str], None] | None = None):
