@@ -56,6 +56,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from . import cli_types
+
 NOISE = {"body_angle_noise": 2.0e-4, "body_rate_noise": 2.0e-3}
 """Sensor noise of ``--noise``: inclinometer 0.2 mrad and gyro 2 mrad/s standard deviations (Gaussian)."""
 ACCELEROMETER_CROSSOVER = 0.5
@@ -76,7 +78,6 @@ EXIT_INTERRUPTED = {signal.SIGINT: 130, signal.SIGTERM: 143}
 """Exit status of a run stopped by a signal: 128 + its number."""
 
 _BENCH_DIR = Path(__file__).resolve().parents[1] / "bench"
-_PORT_MAX = 65535
 
 
 # -- signals --------------------------------------------------------------------------------------------------------
@@ -229,66 +230,6 @@ def _plates_type(text: str) -> list[tuple[float, float, float]]:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
-def _duration_type(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
-    return value
-
-
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
-
-
-def _positive_float_type(text: str) -> float:
-    value = _number(text)
-    if value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
-    return value
-
-
-def _non_negative_float_type(text: str) -> float:
-    value = _number(text)
-    if value < 0.0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
-
-
-def _seed_type(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
-
-
-def _port_type(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
-    if not 0 <= value <= _PORT_MAX:
-        raise argparse.ArgumentTypeError(f"must be a port number in 0..{_PORT_MAX} (0: any free one), got {text!r}")
-    return value
-
-
-def _path_type(text: str) -> Path:
-    if not text.strip():
-        raise argparse.ArgumentTypeError("must not be empty")
-    return Path(text).expanduser()
-
-
 def _lines_type(text: str) -> list[int]:
     from .scenarios import PAPER_LINES
 
@@ -310,7 +251,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument(
         "--out",
-        type=_path_type,
+        type=cli_types.output_path,
         default=Path("out/rough_floor"),
         metavar="DIR",
         help="output folder (default: %(default)s)",
@@ -333,7 +274,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--kvd-hf",
-        type=_positive_float_type,
+        type=cli_types.positive_float,
         default=None,
         metavar="K",
         help="extra body damping K_vd,hf [1/s] above --kvd-hf-corner (Gains.kvd_hf, beyond the paper; default: the "
@@ -341,7 +282,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--kvd-hf-corner",
-        type=_positive_float_type,
+        type=cli_types.positive_float,
         default=None,
         metavar="W",
         help=f"corner of --kvd-hf [rad/s] (default: the design's: {Gains().kvd_hf_corner} with --design paper, "
@@ -349,7 +290,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--accelerometer",
-        type=_non_negative_float_type,
+        type=cli_types.non_negative_float,
         default=None,
         metavar="H",
         help="the inclinometer is an accelerometer H m above the axle on the body, reading the apparent vertical "
@@ -358,7 +299,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--body-angle-crossover",
-        type=_positive_float_type,
+        type=cli_types.positive_float,
         default=None,
         metavar="W",
         help="fuse inclinometer and gyro at W rad/s (Gains.body_angle_crossover, beyond the paper; default: off, "
@@ -366,7 +307,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--duration",
-        type=_duration_type,
+        type=cli_types.duration,
         default=ROUGH_FLOOR_DURATION,
         metavar="S",
         help="simulated time [s] (default: %(default)s: 1 s standing, the 8 s drive of 3.8 m, then settling)",
@@ -382,7 +323,7 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--seed",
-        type=_seed_type,
+        type=cli_types.non_negative_int,
         default=0,
         metavar="N",
         help="seed of the sensor noise of --noise, >= 0 (default: %(default)s)",
@@ -402,7 +343,7 @@ def _add_paper_sim_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument(
         "--out",
-        type=_path_type,
+        type=cli_types.output_path,
         default=Path("out/paper_sim"),
         metavar="DIR",
         help="output folder (default: %(default)s)",
@@ -414,7 +355,7 @@ def _add_paper_sim_arguments(p: argparse.ArgumentParser) -> None:
         metavar="1,2,3,4",
         help="lines of Figs 11-12: 1 nominal, 2 heavier, 3 longer, 4 nominal without RRC (default: all)",
     )
-    p.add_argument("--duration", type=_duration_type, default=ROUGH_FLOOR_DURATION, metavar="S", help="[s]")
+    p.add_argument("--duration", type=cli_types.duration, default=ROUGH_FLOOR_DURATION, metavar="S", help="[s]")
     p.add_argument("--method", choices=METHODS, default="paper", help="task-stack method (default: %(default)s)")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     p.set_defaults(handler=run_paper_sim)
@@ -424,20 +365,24 @@ def _add_replay_arguments(p: argparse.ArgumentParser) -> None:
     from .viewer import DEFAULT_FPS
 
     p.add_argument("log", type=Path, metavar="LOG.npz", help="a log written by 'wbc-twmm run' (with its .json)")
-    p.add_argument("--out", type=_path_type, default=None, help="the .html file (default: LOG.html next to the log)")
-    p.add_argument("--fps", type=_positive_float_type, default=DEFAULT_FPS, help="frames per second [1/s]")
+    p.add_argument(
+        "--out", type=cli_types.output_path, default=None, help="the .html file (default: LOG.html next to the log)"
+    )
+    p.add_argument("--fps", type=cli_types.positive_float, default=DEFAULT_FPS, help="frames per second [1/s]")
     p.add_argument(
         "--serve", action="store_true", help="serve the page (only it) on http://127.0.0.1:PORT/ until Ctrl-C"
     )
     p.add_argument(
-        "--port", type=_port_type, default=8765, help="port of --serve (0: any free one; default %(default)s)"
+        "--port", type=cli_types.port, default=8765, help="port of --serve (0: any free one; default %(default)s)"
     )
     p.set_defaults(handler=replay_command)
 
 
 def _add_plot_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("logs", type=Path, nargs="+", metavar="LOG.npz", help="logs to draw on the same figures")
-    p.add_argument("--out", type=_path_type, default=None, help="output folder (default: LOG_plots next to the log)")
+    p.add_argument(
+        "--out", type=cli_types.output_path, default=None, help="output folder (default: LOG_plots next to the log)"
+    )
     p.set_defaults(handler=plot_command)
 
 

@@ -14,15 +14,7 @@ import json
 import os
 from pathlib import Path
 
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+from .. import cli_types
 
 
 def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -36,10 +28,15 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     parser.add_argument("study", type=Path, metavar="STUDY", help="the study file (.toml or .json)")
     parser.add_argument(
-        "--workers", type=_positive_int, default=os.cpu_count() or 1, help="local processes (default: all cores)"
+        "--workers",
+        type=cli_types.positive_int,
+        default=os.cpu_count() or 1,
+        help="local processes (default: all cores)",
     )
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler, e.g. tcp://HOST:8786")
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: out/sweep/STUDY_NAME)")
+    parser.add_argument(
+        "--out", type=cli_types.output_path, default=None, help="output folder (default: out/sweep/STUDY_NAME)"
+    )
     parser.add_argument("--retry-errors", action="store_true", help="rerun the cases whose stored status is error")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     parser.set_defaults(handler=sweep_command)
