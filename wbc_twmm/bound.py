@@ -119,8 +119,14 @@ def _plant_on_plate(robot: TwmmRobot, thickness: float) -> Plant:
     return Plant(robot, terrain=Terrain([(-1.0, 2.0, thickness)]), sensors=_IDEAL)
 
 
-def linearise_plant(robot: TwmmRobot, period: float = 1.0e-3, newton_steps: int = 8) -> PlantModel:
-    """The plant alone about standing upright, inputs the currents, by central differences (module docstring)."""
+def linearise_plant(
+    robot: TwmmRobot, period: float = 1.0e-3, newton_steps: int = 8, wheel_angle: bool = False
+) -> PlantModel:
+    """The plant alone about standing upright, inputs the currents, by central differences (module docstring).
+
+    ``wheel_angle``: keep the wheel's angle in x (a neutral state: nothing depends on it on a flat floor), so that
+    the wheel encoder has a state to read (:mod:`wbc_twmm.lqg`).
+    """
     plants = {s: _plant_on_plate(robot, PLATE_UNDER_WHEEL + s * 1e-6) for s in (-1, 0, 1)}
     plant = plants[0]
     substeps = round(period / plant.dt)
@@ -138,7 +144,7 @@ def linearise_plant(robot: TwmmRobot, period: float = 1.0e-3, newton_steps: int 
     x, u = full[:-4].copy(), full[-4:].copy()
     nv = robot.model.nv
     j = robot.joints
-    neutral = [j["base_x"].idx_q, j["wheel"].idx_q]  # the floor is flat: nothing depends on where the robot is
+    neutral = [j["base_x"].idx_q] + ([] if wheel_angle else [j["wheel"].idx_q])  # flat floor: nothing depends on them
     keep = np.setdiff1d(np.arange(x.size), neutral)
 
     def jacobians(x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -299,19 +305,58 @@ def response(system: EdgeSystem, A_closed: np.ndarray, ticks: int = 20000) -> np
     return out
 
 
-def closed_loop_cost(
-    make_controller: Callable[[TwmmRobot], object],
-    robot: TwmmRobot,
-    edge: Edge = Edge(),
-    parts: str = "both",
-    ticks: int = 20000,
-) -> np.ndarray:
-    """Σ z² per axis [m²·tick] of the plant with a controller under the edge (module docstring, step 5).
+class _Stub:
+    """A drive profile that always returns one sample (the closed loop's drive input, :func:`closed_loop_system`)."""
 
-    The controller is linearised together with the plant through both step functions about their common
-    equilibrium (:func:`wbc_twmm.certificate.linearise`, as the certificate does), with the floor-height input and the
-    horizontal force on the axle as inputs. ``make_controller`` builds it from the plant's model; it must stand
-    still (``drive=None``).
+    def __init__(self, sample: np.ndarray) -> None:
+        self._sample = tuple(float(v) for v in sample)
+
+    def sample(self, t: float) -> tuple[float, ...]:
+        return self._sample
+
+
+class _Offset:
+    """A controller whose command has ``offset`` currents added (the closed loop's current input)."""
+
+    def __init__(self, controller, offset: np.ndarray) -> None:
+        self.controller, self.offset, self.gains = controller, offset, controller.gains
+        self.drive = controller.drive
+        self.state_vector, self.load_state_vector = controller.state_vector, controller.load_state_vector
+
+    def update(self, m):
+        command = self.controller.update(m)
+        return Command(command.arm_currents + self.offset[:3], command.wheel_current + float(self.offset[3]))
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The plant with a controller, linearised under the edge (:func:`closed_loop_system`).
+
+    Attributes:
+        system: the closed loop with the edge's shaping state and the output filters; its B is the input of
+            currents [A] added to the controller's command (arm 1-3, wheel).
+        drive: the input of the controller's drive sample (x_cmd [m], ẋ_cmd, ẍ_cmd, x⃛_cmd) [per unit].
+        keep: indices of the closed loop's state vector (plant, then controller) kept in ``system``.
+        equilibrium: that state vector at the equilibrium (full).
+        n_plant: size of the plant's state vector.
+    """
+
+    system: EdgeSystem
+    drive: np.ndarray
+    keep: np.ndarray
+    equilibrium: np.ndarray
+    n_plant: int
+
+
+def closed_loop_system(
+    make_controller: Callable[[TwmmRobot], object], robot: TwmmRobot, edge: Edge = Edge(), parts: str = "both"
+) -> ClosedLoop:
+    """The plant with a controller linearised about their common equilibrium, under the edge.
+
+    Through both step functions (:func:`wbc_twmm.certificate.linearise`, as the certificate does), with the
+    floor-height input and the horizontal force on the axle as the edge's inputs, and currents added to the
+    controller's command and its drive sample as inputs. ``make_controller`` builds it from the plant's model; it
+    must stand still (``drive=None``).
     """
     model = linearise_plant(robot)
     plants = {s: _plant_on_plate(robot, PLATE_UNDER_WHEEL + s * 1e-6) for s in (-1, 0, 1)}
@@ -322,6 +367,27 @@ def closed_loop_cost(
     linear = linearise(plant, controller)  # leaves the plant at the equilibrium x*
     x, J = linear.equilibrium, linear.jacobian
     floor = (closed_loop_step(plants[1], controller)(x) - closed_loop_step(plants[-1], controller)(x)) / 2e-6
+    offset = np.zeros(4)
+    shifted = closed_loop_step(plant, _Offset(controller, offset))
+    currents = np.empty((x.size, 4))
+    for i in range(4):
+        offset[:] = 0.0
+        offset[i] = 1e-4
+        plus = shifted(x)
+        offset[i] = -1e-4
+        currents[:, i] = (plus - shifted(x)) / 2e-4
+    offset[:] = 0.0
+    sample = np.zeros(4)
+    controller.drive = _Stub(sample)
+    drive = np.empty((x.size, 4))
+    for i in range(4):
+        e = np.zeros(4)
+        e[i] = 1e-6
+        controller.drive = _Stub(sample + e)
+        plus = closed_loop_step(plant, controller)(x)
+        controller.drive = _Stub(sample - e)
+        drive[:, i] = (plus - closed_loop_step(plant, controller)(x)) / 2e-6
+    controller.drive = None
     mass = pin.crba(robot.model, robot.model.createData(), plant.q.copy())
     mass = np.triu(mass) + np.triu(mass, 1).T
     nv = robot.model.nv
@@ -337,9 +403,26 @@ def closed_loop_cost(
     C = np.zeros((2, keep.size))
     C[:, plant_rows] = model.C
     disturbance = push * force[keep] - rise * floor[keep]
-    closed = _augment(
-        J[np.ix_(keep, keep)], np.zeros((keep.size, 0)), disturbance, C, plant_rows[model.base_z], inputs, period
-    )
+    closed = _augment(J[np.ix_(keep, keep)], currents[keep], disturbance, C, plant_rows[model.base_z], inputs, period)
+    extra = np.zeros((closed.A.shape[0], 4))
+    extra[: keep.size] = drive[keep]
+    plant.load_state_vector(x[: plant.state_vector().size])
+    return ClosedLoop(closed, extra, keep, x, plant.state_vector().size)
+
+
+def closed_loop_cost(
+    make_controller: Callable[[TwmmRobot], object],
+    robot: TwmmRobot,
+    edge: Edge = Edge(),
+    parts: str = "both",
+    ticks: int = 20000,
+) -> np.ndarray:
+    """Σ z² per axis [m²·tick] of the plant with a controller under the edge (module docstring, step 5).
+
+    The closed loop of :func:`closed_loop_system` (the controller built by ``make_controller`` from the plant's
+    model, standing still) run from the edge's initial state.
+    """
+    closed = closed_loop_system(make_controller, robot, edge, parts).system
     z = response(closed, closed.A, ticks)
     return (z**2).sum(axis=0)
 

@@ -28,6 +28,7 @@ What makes the design better than the paper's is its gains, :func:`enhanced_gain
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -41,6 +42,7 @@ from .balance import (
 )
 from .controller import ControllerState, _sensor_floats
 from .gains import Gains, designed
+from .lqg import LoopDesign, LqgLoop, design_loop
 from .model import BODY_ARM_JOINTS, TwmmRobot
 from .observers import DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
 from .params import ARM_JOINTS
@@ -66,6 +68,25 @@ robot's drive loop to −0.16 ± 2.01j s⁻¹; at 8 rad/s every plant's slowest 
 
 REACTION_GAIN_CAP = 60.0
 """Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, which rings (``docs/enhanced.md``)."""
+
+
+LQG_WEIGHTS = (1.0, 30.0)
+"""Weights (w_x, w_z) of the filtered COG error in the LQG loop's cost (:func:`enhanced_loop`)."""
+
+LQG_EFFORT = 1.0e-5
+"""Effort weight of the LQG loop's added arm currents, R = effort·diag(1/I_max²) (:func:`enhanced_loop`)."""
+
+
+@lru_cache(maxsize=8)
+def enhanced_loop(robot: TwmmRobot, gains: Gains | None = None, rrc: bool = True) -> LoopDesign:
+    """The LQG loop of the enhanced design on the arm currents (:func:`wbc_twmm.lqg.design_loop`), cached.
+
+    Designed on the closed loop of the nominal plant (sliding regime) with :class:`EnhancedController` without
+    it, weights :data:`LQG_WEIGHTS`, effort :data:`LQG_EFFORT`.
+    """
+    return design_loop(
+        lambda _: EnhancedController(robot, gains, rrc=rrc, lqg=False), robot, LQG_WEIGHTS, LQG_EFFORT, (0, 1, 2)
+    )
 
 
 def enhanced_gains(robot: TwmmRobot) -> Gains:
@@ -98,6 +119,8 @@ class EnhancedController:
         body_acceleration_cutoff: cutoff of the gyro's pseudo-derivative [rad/s].
         deflection_rate_cutoff: cutoff of the deflection's pseudo-derivative with ``link_side`` [rad/s].
         cog_joints: ``"body+arm"`` (eq 31's stack over θ0..θ3) or ``"arm"``.
+        lqg: the output-feedback loop on top: ``True``: :func:`enhanced_loop` for these gains, ``False`` (default)
+            none, or a :class:`~wbc_twmm.lqg.LoopDesign` (``docs/enhanced.md``: not robust to the other plants).
 
     Raises:
         ValueError: an unknown method or ``cog_joints``, bad gains, or gains with the body-angle estimator
@@ -117,6 +140,7 @@ class EnhancedController:
         body_acceleration_cutoff: float = DEFAULT_BODY_ACCELERATION_CUTOFF,
         deflection_rate_cutoff: float = 50.0,
         cog_joints: str = "body+arm",
+        lqg: LoopDesign | bool = False,
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -179,6 +203,9 @@ class EnhancedController:
         self._calibration = np.zeros(3)
         self._started = False
         self.last: ControllerState | None = None
+        if lqg is True:
+            lqg = enhanced_loop(robot, gains, rrc)
+        self._lqg = LqgLoop(lqg) if isinstance(lqg, LoopDesign) else None
 
     # -- one tick --------------------------------------------------------------------------------------------
     def update(self, m: Measurement) -> Command:
@@ -188,7 +215,8 @@ class EnhancedController:
             SensorFault: a non-finite sensor value.
         """
         angles, currents = _sensor_floats(m)
-        drive = _STANDING if self.drive is None else self.drive.sample(m.t)
+        sample = _STANDING if self.drive is None else self.drive.sample(m.t)
+        drive = sample
         theta0, rate0 = m.body_angle, m.body_rate
         motor_rate = self._arm_rate.update_floats(angles)
         wheel_motor_rate = self._wheel_rate.update_floats([m.wheel_angle])[0]
@@ -220,6 +248,8 @@ class EnhancedController:
         wheel_current = min(
             max((self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt, -self._wheel_limit), self._wheel_limit
         )
+        if self._lqg is not None:
+            arm_current = self._add_lqg(m, arm_current, sample)
         self.last = ControllerState(
             cog_measured=self._cog_task.position.copy(),
             cog_command=cog_target,
@@ -231,6 +261,13 @@ class EnhancedController:
             stack_status=solution.status.value,
         )
         return Command(arm_current, wheel_current)
+
+    def _add_lqg(self, m: Measurement, arm_current: np.ndarray, drive: tuple) -> np.ndarray:
+        """The LQG loop's arm currents added (within the limits), and its estimator advanced."""
+        readings = np.array([*m.motor_angles, m.wheel_angle, m.body_angle, m.body_rate])
+        total = np.clip(arm_current + self._lqg.correct(readings), -self._arm_limit, self._arm_limit)
+        self._lqg.advance(total - arm_current, drive)
+        return total
 
     def _interactive_torque(self, theta0: float, rate0: float, angles: list[float], rate: list[float]) -> np.ndarray:
         """τint at the motor angles (eq 24's known torque, nominal rigid model) plus the start-up calibration."""
@@ -260,8 +297,13 @@ class EnhancedController:
         self.reset_wheel_command(m)
 
     def reset_wheel_command(self, m: Measurement) -> None:
-        """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest."""
+        """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest.
+
+        The LQG loop's estimate (if any) restarts at the equilibrium.
+        """
         self._wheel.reset(m.wheel_angle + m.body_angle, 0.0)
+        if self._lqg is not None:
+            self._lqg.load_state_vector(np.zeros_like(self._lqg.state_vector()))
         self._started = True
 
     # -- state, for the closed-loop certificate ----------------------------------------------------------------
@@ -278,7 +320,10 @@ class EnhancedController:
 
     def state_vector(self) -> np.ndarray:
         """Every dynamic state of the controller as one vector (observers and the wheel's integrated command)."""
-        return np.concatenate([*(o.state_vector() for o in self._observers()), self._wheel.state_vector()])
+        parts = [*(o.state_vector() for o in self._observers()), self._wheel.state_vector()]
+        if self._lqg is not None:
+            parts.append(self._lqg.state_vector())
+        return np.concatenate(parts)
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Restore a :meth:`state_vector`."""
@@ -287,4 +332,7 @@ class EnhancedController:
             size = observer.state_vector().size
             observer.load_state_vector(state[start : start + size])
             start += size
-        self._wheel.load_state_vector(state[start:])
+        size = self._wheel.state_vector().size
+        self._wheel.load_state_vector(state[start : start + size])
+        if self._lqg is not None:
+            self._lqg.load_state_vector(state[start + size :])
