@@ -26,34 +26,21 @@ def _run(channel: str | None, duration: float, *, watchdog: bool = True, sensors
     return simulate(plant, controller, duration)
 
 
-_QUIET_FREEZE = pytest.mark.xfail(
-    strict=True,
-    reason="frozen at a quiet moment, an encoder looks like a joint at rest under a changing load (controller.md)",
-)
-
-
-# The channels whose freeze makes the robot fall within 3 s (the others leave it standing or spinning an arm, still a
+# The channels whose freeze makes the robot fall within 4 s (the others leave it standing or spinning an arm, still a
 # fault: they are detected too, see the next test).
-@pytest.mark.parametrize("channel", ["measurement", "wheel encoder", "gyro", "arm3 encoder"])
+@pytest.mark.parametrize("channel", ["measurement", "wheel encoder", "gyro", "arm3 encoder", "arm2 encoder"])
 def test_a_frozen_channel_that_makes_the_robot_fall_is_detected_first(channel):
-    fell = _run(channel, FREEZE_AT + 3.0, watchdog=False)
+    fell = _run(channel, FREEZE_AT + 4.0, watchdog=False)
     assert fell.status == "fell"
     fall_time = fell.arrays["t"][-1]
-    log = _run(channel, FREEZE_AT + 3.0)
+    log = _run(channel, FREEZE_AT + 4.0)
     assert log.status == "sensor_fault"
     name = "t" if channel == "measurement" else channel
     assert f"channel {name} " in log.metadata["status_detail"]
     assert FREEZE_AT <= log.arrays["t"][-1] < fall_time
 
 
-@pytest.mark.parametrize(
-    "channel",
-    [
-        pytest.param(c, marks=_QUIET_FREEZE) if c in ("arm1 encoder", "arm2 encoder") else c
-        for c in FREEZABLE
-        if c not in ("measurement", "wheel encoder", "gyro")
-    ],
-)
+@pytest.mark.parametrize("channel", [c for c in FREEZABLE if c not in ("measurement", "wheel encoder", "gyro")])
 def test_every_frozen_channel_is_named_in_the_fault(channel):
     log = _run(channel, FREEZE_AT + 2.0)
     assert log.status == "sensor_fault", log.metadata["status_detail"]
@@ -90,10 +77,17 @@ def _measurement(t: float, currents=(0.5, 0.5, 0.5), wheel_current: float = 1.0,
     )
 
 
+KT = load_robot().params.arm[0].torque_constant  # every arm motor's (3 N·m/A)
+
+
 def _at_rest() -> np.ndarray:
-    """The controller's previous tick as the watchdog reads it: no acceleration, no rate, the measured currents."""
-    expected = np.zeros(12)
+    """The controller's previous tick as the watchdog reads it: no acceleration, no rate, the measured currents.
+
+    Each held arm joint's rigid-model load τint is what its 0.5 A carry (Kt·I): a joint at rest.
+    """
+    expected = np.zeros(15)
     expected[8:11], expected[11] = 0.5, 1.0
+    expected[12:15] = KT * 0.5
     return expected
 
 
@@ -140,11 +134,34 @@ def test_encoders_at_rest_may_hold_their_count_but_not_while_moving():
             dog.check(_measurement(k * 1e-3), moving)
 
 
+def test_a_held_encoder_whose_motor_torque_the_link_does_not_carry_is_stale():
+    """The torque rule: a count held while Kt·I exceeds τint by more than the unmodelled load must have moved.
+
+    Arm 2's joint (J_m + M_jj = 0.136 kg·m², its links' unmodelled load 0.179 N·m) held with 0.1 N·m of excess
+    torque: within the allowance for ever (the load may carry it); with 1 N·m: the rigid joint would have moved
+    (1 − 0.179)/2·T² / 0.136 rad, past the ringing allowance within 0.2 s.
+    """
+    dog = _watchdog()
+    carried = _at_rest()
+    carried[13] -= 0.1
+    for k in range(3000):
+        dog.check(_measurement(k * 1e-3), carried)  # 3 s held with 0.1 N·m excess: no fault
+    dog = _watchdog()
+    excess = _at_rest()
+    excess[13] -= 1.0
+    dog.check(_measurement(0.0), excess)
+    with pytest.raises(SensorFault, match="channel arm2 encoder "):
+        for k in range(1, 200):
+            dog.check(_measurement(k * 1e-3), excess)
+    assert k > 20  # not at once: the ringing allowance and the 20 overdue ticks
+
+
 def test_a_saturated_current_may_repeat_but_not_one_whose_command_moved():
     dog = _watchdog()
     held = (10.0, 10.0, 10.0)  # at the arm's current limit
-    beyond = np.zeros(12)
-    beyond[8:11], beyond[11] = 12.0, 1.0  # commands beyond the limit: the amplifier saturates
+    beyond = _at_rest()
+    beyond[8:11] = 12.0  # commands beyond the limit: the amplifier saturates
+    beyond[12:15] = KT * 10.0  # the held joints carry the saturated current's torque
     for k in range(50):
         dog.check(_measurement(k * 1e-3, held), beyond)
     inside = beyond.copy()

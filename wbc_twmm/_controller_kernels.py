@@ -141,8 +141,8 @@ OUT = 260
 LO = 264
 HI = 268
 EXPECTED = 272
-QP_SHORTCUT = 284
-SIZE = 285
+QP_SHORTCUT = 287
+SIZE = 288
 """Length of the buffer B."""
 _SIZES = {
     "ARM_ALPHA": 3,
@@ -239,7 +239,7 @@ _SIZES = {
     "OUT": 4,
     "LO": 4,
     "HI": 4,
-    "EXPECTED": 12,
+    "EXPECTED": 15,
     "QP_SHORTCUT": 1,
 }
 # Index array ix.
@@ -267,7 +267,7 @@ def front(t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_curr
     if not math.isfinite(check):
         return -1
     started = B[S_STARTED] != 0.0
-    expected = B[EXPECTED : EXPECTED + 12]
+    expected = B[EXPECTED : EXPECTED + 15]
     fault = watch(dog, limits, t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_current, expected)
     if fault != 0:
         return fault
@@ -289,7 +289,8 @@ def front(t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_curr
     arm_pd = B[S_ARM_PD : S_ARM_PD + 6]
     B[WHEEL_ENCODER] = wheel_angle
     if not started:  # the differentiators take their first sample as the previous one (no spurious step)
-        arm_pd[:3] = motors
+        for i in range(3):  # element by element: a slice assignment compiles numba's shape-mismatch message (≈ 4 s)
+            arm_pd[i] = motors[i]
         B[S_WHEEL_PD] = wheel_angle
     differentiate(
         B[ARM_ALPHA : ARM_ALPHA + 3], B[ARM_BETA : ARM_BETA + 3], arm_pd, motors, B[MOTOR_RATE : MOTOR_RATE + 3]
@@ -421,6 +422,7 @@ def tail(B):
         B[EXPECTED + i] = B[QDD + 1 + i]
         B[EXPECTED + 4 + i] = B[MOTOR_RATE + i]
         B[EXPECTED + 8 + i] = B[OUT + i]
+        B[EXPECTED + 12 + i] = B[TAU_INT + i]
     B[EXPECTED + 3] = wheel_acc
     B[EXPECTED + 7] = B[WHEEL_MOTOR_RATE]
     B[EXPECTED + 11] = B[OUT + 3]

@@ -12,28 +12,32 @@ from numba import njit
 N_CHANNELS = 11
 T_CHANNEL, ARM_ENCODER, WHEEL_ENCODER, INCLINOMETER, GYRO, ARM_CURRENT, WHEEL_CURRENT = 0, 1, 4, 5, 6, 7, 10
 
-# Per-channel state: last reading, ticks unchanged, and the expected motion since the reading last changed.
-LAST, COUNT, ELAPSED, SPEED, SHIFT, SPEED_ABS, SHIFT_ABS = range(7)
-FIELDS = 7
+# Per-channel state: last reading, ticks unchanged, the expected motion since the reading last changed, and (arm
+# encoders) the rate estimate at the count and the first and second time integrals of Kt·I − τint since it.
+LAST, COUNT, ELAPSED, SPEED, SHIFT, SPEED_ABS, SHIFT_ABS, RATE_AT_COUNT, IMPULSE, MOMENT = range(10)
+FIELDS = 10
 ARMED = N_CHANNELS * FIELDS
 """State flag: 0 until the timestamp has advanced once after construction or a reload (see watchdog.py)."""
 HAVE_REFERENCE = ARMED + 1
 STATE_SIZE = ARMED + 2
 
 # Limits: a header, then per channel (resolution, hold ticks, speed uncertainty, acceleration fraction, margin,
-# uncommanded acceleration, the motor's saturating current; for a current: tolerance, hold ticks, the smallest
-# current a saturation can read).
+# uncommanded acceleration, the motor's saturating current; for an arm encoder also the torque rule's torque constant,
+# joint inertia J_m + M_jj, ringing allowance ΔT/ω and 2ΔT/ω², and unmodelled load; for a current: tolerance, hold
+# ticks, the smallest current a saturation can read).
 ENABLED, PERIOD = 0, 1
 RESOLUTION, HOLD, SPEED_TOLERANCE, ACCELERATION_FRACTION, MARGIN, UNCOMMANDED, CURRENT_LIMIT = range(7)
+TORQUE_CONSTANT, JOINT_INERTIA, RINGING_RATE, RINGING_SHIFT, UNMODELLED_LOAD = range(7, 12)
 SATURATION = SPEED_TOLERANCE
-LIMIT_FIELDS = 7
+LIMIT_FIELDS = 12
 LIMITS_HEADER = 2
 LIMITS_SIZE = LIMITS_HEADER + N_CHANNELS * LIMIT_FIELDS
 
 # The controller's previous tick, as ``expected``: commanded accelerations (arm 3, wheel motor 1) [rad/s²], rate
-# estimates (arm 3, wheel motor 1) [rad/s], and the commanded currents (arm 3, wheel 1) [A].
-EXPECTED_ACC, EXPECTED_RATE, EXPECTED_CURRENT = 0, 4, 8
-EXPECTED_SIZE = 12
+# estimates (arm 3, wheel motor 1) [rad/s], the commanded currents (arm 3, wheel 1) [A], and the arm's rigid-model
+# link torques τint (3) [N·m].
+EXPECTED_ACC, EXPECTED_RATE, EXPECTED_CURRENT, EXPECTED_TAU_INT = 0, 4, 8, 12
+EXPECTED_SIZE = 15
 
 
 @njit(cache=True)
@@ -64,6 +68,9 @@ def _restart(state, c, value, speed):
     state[s + SHIFT] = 0.0
     state[s + SPEED_ABS] = 0.0
     state[s + SHIFT_ABS] = 0.0
+    state[s + RATE_AT_COUNT] = speed
+    state[s + IMPULSE] = 0.0
+    state[s + MOMENT] = 0.0
 
 
 @njit(cache=True)
@@ -88,6 +95,31 @@ def _encoder_stale(state, limits, c, acceleration, current, period):
         + limits[p + UNCOMMANDED] * state[s + ELAPSED]
     )
     return abs(state[s + SHIFT]) > allowed
+
+
+@njit(cache=True)
+def _torque_implausible(state, limits, c, current, tau_int, period):
+    """One more tick without a count: whether the arm motor's torque moved the joint beyond a step (watchdog.py).
+
+    A held motor passes its torque Kt·I to the link through the spring; what the rigid model τint and a bounded
+    unmodelled load do not carry accelerates motor and link together, so over the hold
+    |∬(Kt·I − τint)| ≤ (J_m + M_jj)·(m·r + (|v̂₀| + δv)·T) + ΔT·(2/ω² + T/ω) + L·T²/2.
+    """
+    s, p = c * FIELDS, LIMITS_HEADER + c * LIMIT_FIELDS
+    elapsed = state[s + ELAPSED]  # already advanced by _encoder_stale this tick
+    state[s + IMPULSE] += (limits[p + TORQUE_CONSTANT] * current - tau_int) * period
+    state[s + MOMENT] += state[s + IMPULSE] * period
+    allowed = (
+        limits[p + JOINT_INERTIA]
+        * (
+            limits[p + MARGIN] * limits[p + RESOLUTION]
+            + (abs(state[s + RATE_AT_COUNT]) + limits[p + SPEED_TOLERANCE]) * elapsed
+        )
+        + limits[p + RINGING_SHIFT]
+        + limits[p + RINGING_RATE] * elapsed
+        + 0.5 * limits[p + UNMODELLED_LOAD] * elapsed * elapsed
+    )
+    return abs(state[s + MOMENT]) > allowed
 
 
 @njit(cache=True)
@@ -120,7 +152,12 @@ def watch(state, limits, t, motors, wheel_angle, inclination, gyro, currents, wh
             current = expected[EXPECTED_CURRENT + j]
             if value != state[s + LAST]:
                 _restart(state, c, value, expected[EXPECTED_RATE + j])
-            elif _encoder_stale(state, limits, c, expected[EXPECTED_ACC + j], current, period):
+                continue
+            overdue = _encoder_stale(state, limits, c, expected[EXPECTED_ACC + j], current, period)
+            if c < WHEEL_ENCODER:  # both rules advance every tick (no short-circuit)
+                torque = _torque_implausible(state, limits, c, currents[j], expected[EXPECTED_TAU_INT + j], period)
+                overdue = overdue or torque
+            if overdue:
                 state[s + COUNT] += 1.0  # ticks in a row the count is overdue
                 if state[s + COUNT] >= limits[p + HOLD]:
                     return 1 + c

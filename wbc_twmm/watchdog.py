@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import TwmmRobot
+from .params import ARM_JOINTS
 from .plant import Measurement, SensorParams
 
 CHANNELS = (
@@ -84,6 +85,8 @@ class WatchdogSettings:
         uncommanded_torque: a step of load [N·m] the DOB has not yet taken out: it speeds a motor up by at most
             ΔT/(Mn·g_dis) without a command (2.5% of an arm motor's 30 N·m peak).
         current_noise_sigmas: the current's tolerance in standard deviations of its noise.
+        axle_acceleration: the largest sustained acceleration [m/s²] of the axle (the arm's base), a load on a held
+            joint that its rigid-model torque τint leaves out (1.5x the default drive's 0.34 m/s² peak).
     """
 
     hold_ticks: int = 5
@@ -93,6 +96,7 @@ class WatchdogSettings:
     acceleration_fraction: float = 0.5
     uncommanded_torque: float = 0.75
     current_noise_sigmas: float = 4.0
+    axle_acceleration: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("hold_ticks", "current_hold_ticks", "encoder_overdue_ticks"):
@@ -104,6 +108,7 @@ class WatchdogSettings:
             "acceleration_fraction",
             "uncommanded_torque",
             "current_noise_sigmas",
+            "axle_acceleration",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
@@ -150,6 +155,7 @@ class StaleSensorWatchdog:
         g_dis = dob_cutoff
         reach = [st.uncommanded_torque / (a.rotor_inertia * g_dis) for a in arm]
         reach.append(st.uncommanded_torque / (wheel_inertia * g_dis))
+        held = _held_joint_loads(robot)
         w = robot.params.wheel_motor
         saturation = [0.5 * a.current_limit for a in robot.params.arm] + [0.5 * w.current_limit]
         for c in range(k.N_CHANNELS):
@@ -163,6 +169,14 @@ class StaleSensorWatchdog:
                 limits[p + k.UNCOMMANDED] = reach[c - k.ARM_ENCODER]
                 limits[p + k.HOLD] = st.encoder_overdue_ticks
                 limits[p + k.CURRENT_LIMIT] = 0.99 * 2.0 * saturation[c - k.ARM_ENCODER]
+                if c < k.WHEEL_ENCODER:  # the held joint's torque rule (module docstring)
+                    a, (link_inertia, first_moment) = arm[c - k.ARM_ENCODER], held[c - k.ARM_ENCODER]
+                    omega = math.sqrt(a.stiffness / link_inertia)  # the link ringing on the spring, motor held
+                    limits[p + k.TORQUE_CONSTANT] = a.torque_constant
+                    limits[p + k.JOINT_INERTIA] = a.rotor_inertia + link_inertia
+                    limits[p + k.RINGING_RATE] = st.uncommanded_torque / omega
+                    limits[p + k.RINGING_SHIFT] = 2.0 * st.uncommanded_torque / omega**2
+                    limits[p + k.UNMODELLED_LOAD] = first_moment * st.axle_acceleration
             elif c in (k.INCLINOMETER, k.GYRO):
                 limits[p + k.HOLD] = st.hold_ticks
             elif c >= k.ARM_CURRENT:
@@ -213,6 +227,28 @@ class StaleSensorWatchdog:
         if channel == "t":
             return SensorFault(f"sensor channel t is stale: the timestamp {m.t!r} did not increase")
         return SensorFault(f"sensor channel {channel} is stale at t = {m.t:.4f} s: unchanged where it must move")
+
+
+def _held_joint_loads(robot: TwmmRobot) -> list[tuple[float, float]]:
+    """Per arm joint at the nominal pose: (M_jj [kg·m²], m·|c| [kg·m]) from Pinocchio.
+
+    M_jj is the link-side inertia the joint carries (``pin.crba``); m·|c| is the first moment of the links beyond it
+    about its axis (its subtree's mass times the subtree COM's distance, ``pin.centerOfMass``): an acceleration a of
+    the axle loads the joint by at most m·|c|·a.
+    """
+    import pinocchio as pin
+
+    model = robot.model
+    data = model.createData()
+    q = pin.neutral(model)
+    q[robot.q_body_arm[1:]] = robot.params.nominal_arm_pose
+    inertia = pin.crba(model, data, q)
+    pin.centerOfMass(model, data, q, True)
+    loads = []
+    for name, column in zip(ARM_JOINTS, robot.v_arm, strict=True):
+        joint = model.getJointId(name)
+        loads.append((float(inertia[column, column]), float(data.mass[joint] * np.linalg.norm(data.com[joint]))))
+    return loads
 
 
 FREEZABLE = ("measurement", *CHANNELS[1:])
