@@ -7,15 +7,15 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .base import Task, TaskTargetError
 from .checks import finite_vector
-from .configuration import Configuration, StaleStateError
+from .configuration import Configuration
 from .joints import JointSubset
+from .tracking import TrackingTask
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
-class CoMTask(Task):
+class CoMTask(TrackingTask):
     """Track the centre of mass of the robot or of a subtree, on selected world axes.
 
     x = c_S(q) − o_r(q): the centre of mass of the subtree S (all bodies carried by joint ``subtree``, or the whole
@@ -74,10 +74,7 @@ class CoMTask(Task):
         self._zero = np.zeros(self.dim)
         self._zero.flags.writeable = False  # shared by the targets that omit ẋ_cmd or ẍ_cmd
         self._feedforward = False  # whether the target has an ẍ_cmd to add (zero: the sum is the same without it)
-        self._bound: Configuration | None = None
         self._origin_translation: np.ndarray | None = None
-        self._generation = 0  # the generation of ``_bound`` (the configuration last read) at the last update
-        self._drift: np.ndarray | None = None
         self._row_index = np.array(rows, dtype=np.int64)
         self._no_origin = (np.zeros(3), np.zeros((3, model.nv)))  # o and J_o without ``relative_to``
         self._kernel = None  # tasks._kernels.com_task_update, imported at the first update (numba)
@@ -114,9 +111,7 @@ class CoMTask(Task):
 
         The drift J̇·v is computed when :attr:`drift` is first read, from the same tick's state.
         """
-        target = self._target
-        if target is None:
-            raise TaskTargetError(f"{self.name}: call set_target() before solving")
+        target = self._require_target()
         root, origin = self.root_id, self.origin_id
         com, jac_com = configuration.com_kinematics(root)
         if configuration is not self._bound:
@@ -138,24 +133,10 @@ class CoMTask(Task):
             self.kp, self.kd, *target, self._feedforward, com, origin_position, jac_com, jac_origin,
             self._row_index, configuration.v, out[0], jac, *out[1:],
         )  # fmt: skip
-        self._generation = configuration.generation
-        self._drift = None
+        self._updated(configuration)
 
-    @property
-    def drift(self) -> np.ndarray:
-        """J̇·v [m/s²] on the task's axes at the state of the last :meth:`update` (eq 28).
-
-        Raises:
-            StaleStateError: the configuration was updated since the task was.
-        """
-        if self._drift is None:
-            configuration = self._bound
-            if configuration is None:
-                return np.zeros(self.dim)
-            if configuration.generation != self._generation:
-                raise StaleStateError(f"{self.name}.drift: the configuration changed since the task's update")
-            self._drift = self.drift_at(configuration)
-        return self._drift
+    def _drift_now(self, configuration: Configuration) -> np.ndarray:
+        return self.drift_at(configuration)
 
     def drift_at(self, configuration: Configuration) -> np.ndarray:
         """J̇·v [m/s²] on the task's axes at ``configuration``'s present state (what :attr:`drift` reads)."""

@@ -23,15 +23,16 @@ kd are scalars, one value per selected row, or 6-vectors over all six axes (the 
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .base import Task, TaskTargetError
 from .checks import finite_vector, gain_vector
-from .configuration import Configuration, StaleStateError
+from .configuration import Configuration
 from .joints import JointSubset
+from .tracking import TrackingTask, pd_acceleration
 
 Gain = float | Sequence[float] | np.ndarray
 
@@ -94,8 +95,8 @@ def _twist(field: str, value: object) -> np.ndarray:
     return finite_vector(field, value, 6)
 
 
-class _FrameTaskBase(Task):
-    """Rows, gains and the lazily computed drift shared by the frame tasks."""
+class _FrameTaskBase(TrackingTask):
+    """Rows and gains shared by the frame tasks (the drift on first read: :class:`TrackingTask`)."""
 
     def __init__(
         self,
@@ -127,9 +128,6 @@ class _FrameTaskBase(Task):
         self.row_weights = _gains(f"{name}.axis_weights", axis_weights, rows, dim)
         if not (self.row_weights > 0.0).all():
             raise ValueError(f"{name}.axis_weights must be positive, got {self.row_weights}")
-        self._bound: Configuration | None = None
-        self._generation = 0
-        self._drift: np.ndarray | None = None
 
     @staticmethod
     def _frame_id(model: pin.Model, field: str, frame: str) -> int:
@@ -143,32 +141,72 @@ class _FrameTaskBase(Task):
         if kd is not None:
             self.kd = _gains(f"{self.name}.kd", kd, self._all_rows, self.dim)
 
-    def _updated(self, configuration: Configuration) -> None:
-        self._bound = configuration
-        self._generation = configuration.generation
-        self._drift = None
-
+    @abc.abstractmethod
     def _full_drift(self, configuration: Configuration) -> np.ndarray:
-        raise NotImplementedError
+        """J̇·v on all the task's rows (see the module's conventions) at the state of the last update."""
 
-    @property
-    def drift(self) -> np.ndarray:
-        """J̇·v on the task's rows at the state of the last :meth:`update` (see the module's conventions).
+    def _drift_now(self, configuration: Configuration) -> np.ndarray:
+        return self._full_drift(configuration)[self._rows]
+
+
+class _PoseTaskBase(_FrameTaskBase):
+    """The target and the SE(3) error, rate and PD law shared by the pose tasks (absolute and relative)."""
+
+    _target: tuple[pin.SE3, np.ndarray | None, np.ndarray | None] | None
+
+    def set_target(
+        self,
+        pose: pin.SE3,
+        velocity: np.ndarray | pin.Motion | None = None,
+        acceleration: np.ndarray | pin.Motion | None = None,
+    ) -> None:
+        """Set the target pose (T_0t, or T_ref of b in a), its twist and acceleration in its own axes (zero if omitted).
 
         Raises:
-            StaleStateError: the configuration was updated since the task was.
+            ValueError: naming the field: not a ``pinocchio.SE3``, NaN, a non-rotation, a twist not of shape (6,).
         """
-        if self._drift is None:
-            configuration = self._bound
-            if configuration is None:
-                return np.zeros(self.dim)
-            if configuration.generation != self._generation:
-                raise StaleStateError(f"{self.name}.drift: the configuration changed since the task's update")
-            self._drift = self._full_drift(configuration)[self._rows]
-        return self._drift
+        self._target = (
+            _pose(f"{self.name}.target", pose),
+            None if velocity is None else _twist(f"{self.name}.target velocity", velocity),
+            None if acceleration is None else _twist(f"{self.name}.target acceleration", acceleration),
+        )
+
+    @property
+    def target(self) -> pin.SE3 | None:
+        """The target pose, or ``None`` before :meth:`set_target`."""
+        return None if self._target is None else self._target[0]
+
+    def _track(
+        self,
+        configuration: Configuration,
+        target: tuple[pin.SE3, np.ndarray | None, np.ndarray | None],
+        placement: pin.SE3,
+        jacobian: np.ndarray,
+        twist: np.ndarray,
+    ) -> None:
+        """Set the rows' Jacobian, error, rate and ẍ_des (eq 32) of a frame at ``placement`` moving at ``twist``.
+
+        Args:
+            configuration: the configuration read (recorded for the drift).
+            target: (T_ref, ν_ref, a_ref), the reference's twist and acceleration in its own axes or ``None``.
+            placement: the controlled pose T (T_0b, or T_ab).
+            jacobian: its body Jacobian (6, nv), all rows.
+            twist: its body twist ν (6,).
+        """
+        pose, nu_ref, a_ref = target
+        rows = self._rows
+        offset = placement.actInv(pose)  # T⁻¹·T_ref
+        error = pin.log6(offset).vector[rows]
+        rate = (-twist if nu_ref is None else offset.act(pin.Motion(nu_ref)).vector - twist)[rows]
+        feedforward = None if a_ref is None else offset.act(pin.Motion(a_ref)).vector[rows]
+        self.jacobian = jacobian[rows]
+        self._error = error
+        self._error_rate = rate
+        self.acceleration = pd_acceleration(self.kp, self.kd, error, rate, feedforward)
+        self._updated(configuration)
 
 
-class FrameTask(_FrameTaskBase):
+class FrameTask(_PoseTaskBase):
     """Track the pose T_0t of a frame (a link, joint or operational frame), on selected body axes.
 
     Rows (see the module's conventions): the frame's body twist in its own axes (``pin.LOCAL``), error
@@ -217,57 +255,22 @@ class FrameTask(_FrameTaskBase):
             axis_weights=axis_weights,
             movable_joints=movable_joints,
         )
-        self._target: tuple[pin.SE3, np.ndarray | None, np.ndarray | None] | None = None
+        self._target = None
         self.placement = pin.SE3.Identity()
         self.twist = np.zeros(6)
-
-    def set_target(
-        self,
-        pose: pin.SE3,
-        velocity: np.ndarray | pin.Motion | None = None,
-        acceleration: np.ndarray | pin.Motion | None = None,
-    ) -> None:
-        """Set T_0t, the target's twist ν_t and acceleration a_t in the target's own axes (zero when omitted).
-
-        Raises:
-            ValueError: naming the field: not a ``pinocchio.SE3``, NaN, a non-rotation, a twist not of shape (6,).
-        """
-        self._target = (
-            _pose(f"{self.name}.target", pose),
-            None if velocity is None else _twist(f"{self.name}.target velocity", velocity),
-            None if acceleration is None else _twist(f"{self.name}.target acceleration", acceleration),
-        )
 
     def set_target_from_configuration(self, configuration: Configuration) -> None:
         """Take the frame's current pose as the target (at rest)."""
         self.set_target(configuration.frame_placement(self.frame_id))
 
-    @property
-    def target(self) -> pin.SE3 | None:
-        """T_0t, or ``None`` before :meth:`set_target`."""
-        return None if self._target is None else self._target[0]
-
     def update(self, configuration: Configuration) -> None:
         """Refresh the pose, Jacobian, errors and desired acceleration; the drift is formed when first read."""
-        target = self._target
-        if target is None:
-            raise TaskTargetError(f"{self.name}: call set_target() before solving")
-        pose, nu_t, a_t = target
-        fid, rows = self.frame_id, self._rows
+        target = self._require_target()
+        fid = self.frame_id
         self.placement = placement = configuration.frame_placement(fid)
         jac = configuration.frame_jacobian(fid, pin.LOCAL)
         self.twist = twist = jac.dot(configuration.v)
-        offset = placement.actInv(pose)  # T_bt
-        error = pin.log6(offset).vector
-        rate = -twist if nu_t is None else offset.act(pin.Motion(nu_t)).vector - twist
-        acceleration = self.kp * error[rows] + self.kd * rate[rows]
-        if a_t is not None:
-            acceleration += offset.act(pin.Motion(a_t)).vector[rows]
-        self.jacobian = jac[rows]
-        self._error = error[rows]
-        self._error_rate = rate[rows]
-        self.acceleration = acceleration
-        self._updated(configuration)
+        self._track(configuration, target, placement, jac, twist)
 
     def _full_drift(self, configuration: Configuration) -> np.ndarray:
         return configuration.frame_drift(self.frame_id, pin.LOCAL)
@@ -373,10 +376,7 @@ class FramePositionTask(_FrameTaskBase):
 
     def update(self, configuration: Configuration) -> None:
         """Refresh position, velocity, Jacobian, error and desired acceleration; the drift is formed when read."""
-        target = self._target
-        if target is None:
-            raise TaskTargetError(f"{self.name}: call set_target() before solving")
-        p_ref, v_ref, a_ref = target
+        p_ref, v_ref, a_ref = self._require_target()
         rows = self._rows
         fid = self.frame_id
         self.position = configuration.frame_placement(fid).translation[rows]
@@ -384,15 +384,14 @@ class FramePositionTask(_FrameTaskBase):
         self.velocity = vel = jac.dot(configuration.v)
         self._error = error = p_ref - self.position
         self._error_rate = rate = -vel if v_ref is None else v_ref - vel
-        acceleration = self.kp * error + self.kd * rate
-        self.acceleration = acceleration if a_ref is None else acceleration + a_ref
+        self.acceleration = pd_acceleration(self.kp, self.kd, error, rate, a_ref)
         self._updated(configuration)
 
     def _full_drift(self, configuration: Configuration) -> np.ndarray:
         return configuration.frame_drift(self.frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
 
 
-class RelativeFrameTask(_FrameTaskBase):
+class RelativeFrameTask(_PoseTaskBase):
     """Track the pose T_ab of frame b (``frame``) in frame a (``root``), e.g. a hand relative to the other hand.
 
     T_ab = T_0a⁻¹·T_0b; rows are the relative body twist in b's axes, ν_rel = ν_b − Ad(T_ba)·ν_a, so that
@@ -440,37 +439,15 @@ class RelativeFrameTask(_FrameTaskBase):
             axis_weights=axis_weights,
             movable_joints=movable_joints,
         )
-        self._target: tuple[pin.SE3, np.ndarray | None, np.ndarray | None] | None = None
+        self._target = None
         self.placement = pin.SE3.Identity()
         self._nu_a = np.zeros(6)
         self._action = np.eye(6)
         self._twist = np.zeros(6)
 
-    def set_target(
-        self,
-        pose: pin.SE3,
-        velocity: np.ndarray | pin.Motion | None = None,
-        acceleration: np.ndarray | pin.Motion | None = None,
-    ) -> None:
-        """Set T_ref (the pose of b in a) and its body twist and acceleration (zero when omitted)."""
-        self._target = (
-            _pose(f"{self.name}.target", pose),
-            None if velocity is None else _twist(f"{self.name}.target velocity", velocity),
-            None if acceleration is None else _twist(f"{self.name}.target acceleration", acceleration),
-        )
-
-    @property
-    def target(self) -> pin.SE3 | None:
-        """T_ref, or ``None`` before :meth:`set_target`."""
-        return None if self._target is None else self._target[0]
-
     def update(self, configuration: Configuration) -> None:
         """Refresh the relative pose, Jacobian, errors and desired acceleration; the drift is formed when read."""
-        target = self._target
-        if target is None:
-            raise TaskTargetError(f"{self.name}: call set_target() before solving")
-        pose, nu_ref, a_ref = target
-        rows = self._rows
+        target = self._require_target()
         T_0a = configuration.frame_placement(self.root_id)
         T_0b = configuration.frame_placement(self.frame_id)
         self.placement = T_ab = T_0a.actInv(T_0b)
@@ -480,17 +457,7 @@ class RelativeFrameTask(_FrameTaskBase):
         v = configuration.v
         self._nu_a = jac_a.dot(v)
         self._twist = twist = jac.dot(v)
-        offset = T_ab.actInv(pose)
-        error = pin.log6(offset).vector
-        rate = -twist if nu_ref is None else offset.act(pin.Motion(nu_ref)).vector - twist
-        acceleration = self.kp * error[rows] + self.kd * rate[rows]
-        if a_ref is not None:
-            acceleration += offset.act(pin.Motion(a_ref)).vector[rows]
-        self.jacobian = jac[rows]
-        self._error = error[rows]
-        self._error_rate = rate[rows]
-        self.acceleration = acceleration
-        self._updated(configuration)
+        self._track(configuration, target, T_ab, jac, twist)
 
     def _full_drift(self, configuration: Configuration) -> np.ndarray:
         a_a = configuration.frame_drift(self.root_id, pin.LOCAL)
