@@ -497,37 +497,54 @@ class TaskStack:
         self.last_solution = solution
         return solution
 
-    # -- fast path: one primary of 1-2 rows, optionally a reference on every joint, closed-form 2x2 inverse ------
-    def _fast_plan(self) -> tuple[np.ndarray, object] | None:
-        """Whether :meth:`_solve_fast` applies: ``(W⁻¹ diagonal, the kernel)``, else ``None``.
+    # -- fast path: one primary, optionally a joint-space level below it, in one compiled kernel ----------------
+    def _fast_plan(self) -> tuple | None:
+        """Whether :meth:`_solve_fast` applies: ``(closed form?, kernel, mode, second level's columns)``, else ``None``.
 
         It applies to "paper", "nullspace" and (without dynamics) "qp" and "qp-paper" stacks whose first level is
-        one task of one or two rows that may move every stack joint, followed by nothing or by one joint-space task
-        on every stack joint (a q̈_null reference, eq 29 and 31): the paper's COG + RRC stack. The kernel,
-        :func:`wbc_twmm.tasks._kernels.prioritised_solve`, is imported here (numba), not with the module.
+        one task that may move every stack joint, followed by nothing or by one joint-space task: on every stack
+        joint (a q̈_null reference, eq 29 and 31; the paper's COG + RRC stack), or, for the projected methods, on
+        some of the joints (a posture over a floating base's actuated joints). A primary of 1-2 rows followed by
+        nothing or a reference on every joint goes to :func:`~wbc_twmm.tasks._kernels.prioritised_solve` (the
+        controller's fused tick calls it too), the rest to :func:`~wbc_twmm.tasks._kernels.hierarchy_solve`. The
+        kernels are imported here (numba), not with the module.
         """
         first, rest = self.levels[0], self.levels[1:]
         if self.method == "qp-weighted" or self._dyn is not None:
             return None
-        if not first.single or first.joint_space or len(first.excluded) or first.m > 2:
+        if not first.single or first.joint_space or len(first.excluded) or first.m > self.n:
             return None
-        if len(rest) > 1 or (rest and rest[0].full_joint_pos is None):
+        if len(rest) > 1 or (rest and not (rest[0].joint_space and not len(rest[0].excluded))):
             return None
-        from .tasks._kernels import prioritised_solve
+        project = self.method not in _PAPER_METHODS
+        if not rest:
+            mode, sel = 0, np.zeros(0, dtype=np.int64)
+        elif rest[0].full_joint_pos is not None:
+            mode, sel = (2 if project else 1), rest[0].full_joint_pos.astype(np.int64)
+        elif project:
+            mode, sel = 3, _positions(rest[0].tasks[0].joints, self.joints, "joints").astype(np.int64)
+        else:
+            return None  # eq 31 with a reference on some joints: the general path
+        if first.m <= 2 and mode != 3:
+            from .tasks._kernels import prioritised_solve
 
-        return self._w_inv, prioritised_solve
+            return True, prioritised_solve, mode, sel
+        from .tasks._kernels import hierarchy_solve
+
+        return False, hierarchy_solve, mode, np.ascontiguousarray(sel)
 
     def _solve_fast(self, configuration: Configuration, qdd: np.ndarray) -> StackSolution | None:
         """The same solution as the general path, with fewer array operations (one compiled kernel).
 
-        :func:`~wbc_twmm.tasks._kernels.prioritised_solve` computes eq 30's J⁺b with the gram matrix J·W⁻¹·Jᵀ
-        inverted in closed form when its smallest eigenvalue is at least ε² (the undamped case of
-        :func:`~wbc_twmm.tasks.linalg.weighted_pinv`, same test), then eq 31's J⁺b + φ or eq 29's
-        J⁺b + (I − J⁺J)·φ as φ + J⁺·(b − J·φ) (the same vector, one product fewer). When damping is needed, or a
-        QP bound is active, it returns ``None`` after updating the tasks, and :meth:`solve` continues on the
-        general path.
+        :func:`~wbc_twmm.tasks._kernels.prioritised_solve` (1-2 rows, closed form) and
+        :func:`~wbc_twmm.tasks._kernels.hierarchy_solve` (any rows, Cholesky) compute eq 30's J⁺b when the gram
+        matrix J·W⁻¹·Jᵀ has every eigenvalue above ε_k² (the undamped case of
+        :func:`~wbc_twmm.tasks.linalg.weighted_pinv`, same test, ε_k scaled by the level's residual as in
+        :meth:`_pinv`), then eq 31's J⁺b + φ, or eq 29's J⁺b + (I − J⁺J)·φ as φ + J⁺·(b − J·φ) (the same vector,
+        one product fewer), or :meth:`_nullspace`'s projected second level. When damping is needed, or a QP bound
+        is active, it returns ``None`` after updating the tasks, and :meth:`solve` continues on the general path.
         """
-        w_inv, kernel = self._fast
+        closed_form, kernel, mode, sel = self._fast
         cols, drift = self._cols, self.drift
         first = self.levels[0]
         task = first.tasks[0]
@@ -540,16 +557,22 @@ class TaskStack:
         if not first.unit_scale:
             A = A * first.scale[:, None]
             b = b * first.scale
-        phi = w_inv  # any array of the right size when there is no reference (not read)
-        if len(self.levels) > 1:
+        w_inv, x = self._w_inv, np.empty(self.n)
+        if mode:
             second = self.levels[1]
             ref_task = second.tasks[0]
             ref_task.update(configuration)
             second.pending = (ref_task.jacobian, ref_task.acceleration, None, cols, False)  # a joint-space task
-            phi = second.reference()
-        x = np.empty(self.n)
-        eps2 = self.threshold * self.threshold
-        if not kernel(A, b, w_inv, phi, len(self.levels) > 1, self.method not in _PAPER_METHODS, eps2, x):
+        if closed_form:
+            phi = second.reference() if mode else w_inv  # any array of the right size without a reference (unread)
+            eps = self.threshold * max(1.0, math.sqrt(float(b @ b)) / (self.threshold * self.max_step))
+            solved = kernel(A, b, w_inv, phi, mode > 0, mode == 2, eps * eps, x)
+        else:
+            if not A.flags.c_contiguous:
+                A = np.ascontiguousarray(A)  # one compiled signature
+            ref = ref_task.acceleration if mode else w_inv[:0]
+            solved = kernel(A, b, w_inv, sel, self.levels[-1].scale, ref, mode, self.threshold, self.max_step, x)
+        if not solved:
             return None
         notes: list[str] = []
         if self._limits is not None:

@@ -2,9 +2,9 @@
 
 The only implementation of each formula below: :class:`~wbc_twmm.tasks.CoMTask` and
 :class:`~wbc_twmm.tasks.ResonanceRatioTask` call :func:`com_task_update` and :func:`rrc_law` from their ``update``,
-``TaskStack._solve_fast`` calls :func:`prioritised_solve`, and the controller's fused tick
-(:mod:`wbc_twmm._controller_kernels`) calls the same functions. Pinocchio computes every kinematic quantity they
-take (COM, Jacobians); these kernels only combine them.
+``TaskStack._solve_fast`` calls :func:`prioritised_solve` (1-2 rows) or :func:`hierarchy_solve`, and the
+controller's fused tick (:mod:`wbc_twmm._controller_kernels`) calls the same functions. Pinocchio computes every
+kinematic quantity they take (COM, Jacobians); these kernels only combine them.
 
 Imported lazily (at the first task update or stack construction): ``import wbc_twmm.tasks`` does not import numba.
 """
@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
+
+from .linalg import RANK_TOLERANCE
 
 
 @njit(cache=True)
@@ -137,3 +140,150 @@ def prioritised_solve(A, b, w_inv, phi, has_phi, project, eps2, x):
         for j in range(n):
             x[j] = x[j] + phi[j]
     return True
+
+
+@njit(cache=True)
+def hierarchy_solve(A, b, w_inv, sel, scale, acc, mode, threshold, max_step, x):
+    """A primary task of any number of rows, then optionally a joint-space task: eq 29-31 for two levels.
+
+    x₁ = J⁺·b (eq 30, J⁺ = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹), then, by ``mode``:
+
+    - 0: x₁ alone;
+    - 1: x₁ + φ (eq 31), φ the reference on every joint (φ[sel[i]] = acc[i]);
+    - 2: φ + J⁺·(b − J·φ), eq 29's J⁺b + (I − J⁺J)·φ with one product fewer;
+    - 3: x₁ + (S·P)⁺·(b₂ − S·x₁), P = I − J⁺J, S the rows of a joint-space task on some joints (row i:
+      ``scale[i]`` at column ``sel[i]``), b₂ = ``scale``·``acc``: ``TaskStack``'s null-space recursion for two
+      levels (e.g. a posture over a floating base's actuated joints).
+
+    Each inverted gram (the primary's, and in mode 3 the projected level's) must have every eigenvalue above its
+    ε_k² (ε_k = ε·max(1, ‖r_k‖/(ε·q̈_max)), r_k the level's residual, as ``TaskStack._pinv``) and pass the rank
+    tolerance of :func:`~wbc_twmm.tasks.linalg.weighted_pinv`: its undamped case, tested and solved by Cholesky
+    factorisations (:func:`_pinv_solve`). Otherwise the function returns False and ``x`` is not the answer.
+
+    Args:
+        A: J of the primary, shape (m, n) (rows already scaled).
+        b: the primary's target, shape (m,).
+        w_inv: W⁻¹'s diagonal, shape (n,).
+        sel: the stack columns of the second level's rows, shape (k,) (int64; unused in mode 0).
+        scale: the second level's row scales √(weight·W_jj), shape (k,) (mode 3).
+        acc: the second level's desired accelerations [rad/s²], shape (k,).
+        mode: 0, 1, 2 or 3 (above).
+        threshold: ε, the singular value below which damping starts.
+        max_step: q̈_max [rad/s²], the step beyond which ε_k grows with the residual.
+        x: out: q̈ [rad/s²], shape (n,).
+
+    Returns:
+        Whether x holds the solution (False: a level needs damping).
+    """
+    m, n = A.shape
+    k = sel.shape[0]
+    low = np.empty((max(m, k), max(m, k)))
+    t = b.copy()
+    eps2 = _eps2(b, threshold, max_step)
+    if mode == 1 or mode == 2:
+        phi = np.empty(n)
+        for i in range(k):
+            phi[sel[i]] = acc[i]
+        if mode == 2:
+            for r in range(m):
+                s = 0.0
+                for j in range(n):
+                    s += A[r, j] * phi[j]
+                t[r] -= s
+        if not _pinv_solve(A, w_inv, t, eps2, low, x):
+            return False
+        for j in range(n):
+            x[j] += phi[j]
+        return True
+    if not _pinv_solve(A, w_inv, t, eps2, low, x):
+        return False
+    if mode == 0:
+        return True
+    rows = np.empty((k, n))  # S·P = S − (S·J⁺)·J, row i of S·J⁺ being W⁻¹_cc·A[:, c]ᵀ·G⁻¹ (c = sel[i])
+    rhs = np.empty(k)  # b₂ − S·x₁
+    u = np.empty(m)
+    for i in range(k):
+        c = sel[i]
+        for r in range(m):
+            u[r] = A[r, c] * w_inv[c]
+        _cho_solve(low, u)
+        for j in range(n):
+            s = 0.0
+            for r in range(m):
+                s += u[r] * A[r, j]
+            rows[i, j] = -scale[i] * s
+        rows[i, c] += scale[i]
+        rhs[i] = scale[i] * acc[i] - scale[i] * x[c]
+    x1 = x.copy()
+    if not _pinv_solve(rows, w_inv, rhs, _eps2(rhs, threshold, max_step), low, x):
+        return False
+    for j in range(n):
+        x[j] += x1[j]
+    return True
+
+
+@njit(cache=True)
+def _eps2(r, threshold, max_step):
+    """ε_k² of a level whose residual is r: ε_k = ε·max(1, ‖r‖/(ε·q̈_max)) (``TaskStack._pinv``)."""
+    s = 0.0
+    for i in range(r.shape[0]):
+        s += r[i] * r[i]
+    eps = threshold * max(1.0, math.sqrt(s) / (threshold * max_step))
+    return eps * eps
+
+
+@njit(cache=True)
+def _pinv_solve(A, w_inv, t, eps2, low, x):
+    """Write W⁻¹Aᵀ(AW⁻¹Aᵀ)⁻¹·t into x if every eigenvalue of the gram G = AW⁻¹Aᵀ exceeds ε², else return False.
+
+    The test is ``weighted_pinv``'s for an undamped inverse: a Cholesky factorisation of G − ε²·I exists, and ε²
+    is at least the rank tolerance times max(trace G, 1). On success ``low`` holds G's Cholesky factor (leading
+    m×m block) and ``t`` is overwritten by G⁻¹·t; on failure ``x`` is untouched.
+    """
+    m, n = A.shape
+    gram = np.empty((m, m))
+    trace = 0.0
+    for r in range(m):
+        for c in range(r + 1):
+            s = 0.0
+            for j in range(n):
+                s += A[r, j] * w_inv[j] * A[c, j]
+            gram[r, c] = s
+        trace += gram[r, r]
+    if eps2 < RANK_TOLERANCE * max(trace, 1.0):
+        return False
+    for shift in (eps2, 0.0):  # the test, then the factor used
+        for i in range(m):
+            for j in range(i + 1):
+                s = gram[i, j] - (shift if i == j else 0.0)
+                for p in range(j):
+                    s -= low[i, p] * low[j, p]
+                if i != j:
+                    low[i, j] = s / low[j, j]
+                elif s > 0.0:
+                    low[i, i] = math.sqrt(s)
+                else:
+                    return False
+    _cho_solve(low, t)
+    for j in range(n):
+        s = 0.0
+        for r in range(m):
+            s += A[r, j] * t[r]
+        x[j] = w_inv[j] * s
+    return True
+
+
+@njit(cache=True)
+def _cho_solve(low, t):
+    """Solve (L·Lᵀ)·y = t in place (t ← y), L the leading len(t) block of ``low`` (lower triangular)."""
+    m = t.shape[0]
+    for i in range(m):
+        s = t[i]
+        for p in range(i):
+            s -= low[i, p] * t[p]
+        t[i] = s / low[i, i]
+    for i in range(m - 1, -1, -1):
+        s = t[i]
+        for p in range(i + 1, m):
+            s -= low[p, i] * t[p]
+        t[i] = s / low[i, i]
