@@ -26,6 +26,7 @@ from wbc_twmm.certificate import closed_loop_eigenvalues
 from wbc_twmm.controller import SensorFault, WholeBodyController
 from wbc_twmm.enhanced import EnhancedController, enhanced_gains
 from wbc_twmm.gains import designed
+from wbc_twmm.lqg import EDGE_RATE, measurement_model, noise_variances, output_feedback_cost, simulate_linear
 from wbc_twmm.params import RobotParams, heavier, longer
 from wbc_twmm.plant import Plant
 from wbc_twmm.scenarios import rough_floor
@@ -69,8 +70,9 @@ def test_enhanced_halves_the_horizontal_vibration_of_the_paper_baseline(runs, fl
 
 Z_NOT_HALVED = (
     "measured: the enhanced design lowers the 1 Hz high-passed COG z error by {} on the {} floor, not 50%: what is "
-    "left is the links' dynamic deflection at the plate edges (9-14 Hz, the arm's third mode), which the "
-    "motor-side feedback damps but cannot hold (docs/enhanced.md)"
+    "left is the links' dynamic deflection at the plate edges (9-14 Hz, the arm's third mode). The output-feedback "
+    "bound says the sensors allow it (test_output_feedback_bound_halves_both_axes_with_the_robots_sensors); the "
+    "LQG loop built on the linearisation does not carry over to the driving robot (docs/enhanced.md)"
 )
 
 
@@ -184,3 +186,46 @@ def test_the_arm_alone_cog_task_needs_eq_31s_rrc_at_table_vi_gains():
     projected = _growth_of_arm_mode(lambda _: EnhancedController(NOMINAL, gains, cog_joints="arm", method="nullspace"))
     added = _growth_of_arm_mode(lambda _: EnhancedController(NOMINAL, gains, cog_joints="arm", method="paper"))
     assert projected > 0.5 and added < -0.5
+
+
+@pytest.fixture(scope="module")
+def sensed():
+    """The plant model with the wheel angle (the wheel encoder reads it), its sensors, and the baseline's cost."""
+    plant_robot = sliding(NOMINAL)
+    model = linearise_plant(plant_robot, wheel_angle=True)
+    baseline = closed_loop_cost(lambda _: WholeBodyController(NOMINAL, rrc=False), plant_robot)
+    wheel = int(np.flatnonzero(model.keep == NOMINAL.joints["wheel"].idx_q)[0])
+    return edge_system(model, plant_robot), measurement_model(plant_robot, model), wheel, baseline
+
+
+def test_sensor_model_reads_the_encoders_inclinometer_and_gyro(sensed):
+    _, Cy, _, _ = sensed
+    # each channel reads one state with unit gain, but the wheel encoder: the wheel angle relative to the body
+    assert np.allclose(np.sort(np.abs(Cy), axis=1)[:, -1], 1.0, atol=1e-6)
+    assert np.count_nonzero(np.abs(Cy[3]) > 0.5) == 2 and np.count_nonzero(np.abs(np.delete(Cy, 3, 0)) > 1e-6) == 5
+
+
+@pytest.mark.parametrize("axis", [0, 1], ids=["x", "z"])
+def test_output_feedback_bound_halves_both_axes_with_the_robots_sensors(sensed, edge, axis):
+    """docs/enhanced.md: the LQG optimum with the encoders, inclinometer and gyro (currents within their limits at
+    effort 1e-8) is far below half the baseline, and above the full-information bound (it knows less)."""
+    system, Cy, wheel, baseline = sensed
+    weights = (1.0, 0.0) if axis == 0 else (0.0, 1.0)
+    lqg = output_feedback_cost(system, Cy, noise_variances(), weights, 1e-8, LIMITS, wheel)
+    full, _ = optimal_cost(edge[2], weights, 1e-8, LIMITS)
+    assert full[axis] <= lqg.total[axis] <= 0.25 * baseline[axis]  # RMS at most half (measured 0.001 / 0.03)
+    assert lqg.formula == pytest.approx(lqg.weighted, rel=1e-3)  # separation formula = Lyapunov solve
+    _, currents = simulate_linear(system, lqg, Cy, noise_variances(), 1500)
+    assert np.all(np.abs(currents).max(axis=0) < LIMITS)
+
+
+def test_output_feedback_cost_matches_a_tick_by_tick_run_of_the_lqg_loop(sensed):
+    """Second method: the estimator and gain run on the linear model; the edge's energy (no noise) and the
+    noise's (uniform, as the encoders' quantisation error) against the Lyapunov solves."""
+    system, Cy, wheel, _ = sensed
+    variances = noise_variances()
+    lqg = output_feedback_cost(system, Cy, variances, (0.0, 1.0), 1e-8, LIMITS, wheel)
+    z, _ = simulate_linear(system, lqg, Cy, 0.0 * variances, 3000)
+    assert (z**2).sum(axis=0) == pytest.approx(lqg.edge, rel=0.02)
+    z, _ = simulate_linear(system, lqg, Cy, variances, 30000, seed=2, edge=False)
+    assert (z[1000:] ** 2).mean(axis=0) / EDGE_RATE == pytest.approx(lqg.noise, rel=0.25)

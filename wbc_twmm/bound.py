@@ -339,6 +339,8 @@ class ClosedLoop:
         keep: indices of the closed loop's state vector (plant, then controller) kept in ``system``.
         equilibrium: that state vector at the equilibrium (full).
         n_plant: size of the plant's state vector.
+        seen: the jump of the kept states per unit shaping state that the edge's push makes before the sensors
+            read them (the velocity impulse enters at the start of the period: the tick's readings see it).
     """
 
     system: EdgeSystem
@@ -346,6 +348,7 @@ class ClosedLoop:
     keep: np.ndarray
     equilibrium: np.ndarray
     n_plant: int
+    seen: np.ndarray
 
 
 def closed_loop_system(
@@ -407,7 +410,7 @@ def closed_loop_system(
     extra = np.zeros((closed.A.shape[0], 4))
     extra[: keep.size] = drive[keep]
     plant.load_state_vector(x[: plant.state_vector().size])
-    return ClosedLoop(closed, extra, keep, x, plant.state_vector().size)
+    return ClosedLoop(closed, extra, keep, x, plant.state_vector().size, push * impulse[keep])
 
 
 def closed_loop_cost(

@@ -188,28 +188,36 @@ def output_feedback_cost(
 
 
 def simulate_linear(
-    system: EdgeSystem, result: OutputFeedback, Cy: np.ndarray, variances: np.ndarray, ticks: int, seed: int = 0
-) -> np.ndarray:
-    """The second method: the LQG loop on the linear model, one edge at tick 0 and uniform quantisation-like noise.
+    system: EdgeSystem,
+    result: OutputFeedback,
+    Cy: np.ndarray,
+    variances: np.ndarray,
+    ticks: int,
+    seed: int = 0,
+    edge: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The second method: the LQG loop run tick by tick on the linear model, with uniform sensor noise.
 
-    Each channel's noise is uniform with the variance of ``variances``. Returns the filtered COG error per tick
-    (G_x, G_z) [m].
+    One edge at tick 0 (``edge``; else none); each channel's noise is uniform with the variance of ``variances``
+    (the encoders' quantisation error is uniform). Returns the filtered COG error (G_x, G_z) [m] and the currents
+    [A] per tick.
     """
     rng = np.random.default_rng(seed)
     n = system.A.shape[0]
     C = np.zeros((Cy.shape[0], n))
     C[:, : Cy.shape[1]] = Cy
     half = np.sqrt(3.0 * np.asarray(variances))
-    x, prior = system.x0.copy(), np.zeros(n)
-    out = np.empty((ticks, 2))
+    x = system.x0.copy() if edge else np.zeros(n)
+    prior = np.zeros(n)
+    out, currents = np.empty((ticks, 2)), np.empty((ticks, system.B.shape[1]))
+    noise = rng.uniform(-half, half, size=(ticks, half.size))
     for k in range(ticks):
         out[k] = system.Cz @ x
-        y = C @ x + rng.uniform(-half, half)
-        posterior = prior + result.L @ (y - C @ prior)
-        u = -result.K @ posterior
-        x = system.A @ x + system.B @ u
-        prior = system.A @ posterior + system.B @ u
-    return out
+        posterior = prior + result.L @ (C @ x + noise[k] - C @ prior)
+        currents[k] = -result.K @ posterior
+        x = system.A @ x + system.B @ currents[k]
+        prior = system.A @ posterior + system.B @ currents[k]
+    return out, currents
 
 
 __all__ = [
@@ -258,13 +266,17 @@ def design_loop(
     inputs: tuple[int, ...] = (0, 1, 2),
     sensors: SensorParams | None = None,
     force_noise: float = 0.0,
+    sensor_scale: float = 1.0,
 ) -> LoopDesign:
     """The LQG loop (module docstring, steps 2-4) on the closed loop of the plant ``robot`` and ``make_controller``.
 
     ``make_controller(robot)`` builds the inner controller standing still; the plant is ``robot`` in the sliding
     regime (:func:`wbc_twmm.bound.sliding`), as in the bound. ``force_noise`` [rad/s per tick]: the standard
     deviation of white noise the filter assumes on every link and motor velocity besides the edges (a robust
-    filter: an estimator that trusts the model alone reads any mismatch as an edge; 0: the optimal filter).
+    filter: an estimator that trusts the model alone reads any mismatch as an edge; 0: the optimal filter);
+    ``sensor_scale``: the sensors' noise variances multiplied by it (a slower filter; 1: the sensors' own).
+    The edge's push is seen by the sensors in the tick it starts (:attr:`wbc_twmm.bound.ClosedLoop.seen`), so
+    the sensor rows read the shaping state through it.
     """
     from .bound import closed_loop_system, sliding  # noqa: PLC0415 (bound imports nothing of this module)
 
@@ -276,19 +288,20 @@ def design_loop(
     part = EdgeSystem(system.A, system.B[:, chosen], system.Cz, system.x0, system.n_plant)
     columns = loop.keep[loop.keep < loop.n_plant]
     Cy = sensor_matrix(plant_robot, loop.equilibrium[: loop.n_plant], columns)
-    variances = noise_variances(sensors)
+    variances = sensor_scale * noise_variances(sensors)
+    C = np.zeros((len(SENSORS), system.A.shape[0]))
+    C[:, : Cy.shape[1]] = Cy
+    C[:, loop.keep.size] = Cy @ loop.seen[: Cy.shape[1]]  # the shaping state, read through the push it makes
     n_plant = loop.n_plant - 4  # without the latched currents
     velocities = [k for k, i in enumerate(loop.keep) if n_plant // 2 <= i < n_plant]
     extra = np.zeros_like(system.A)
     extra[velocities, velocities] = force_noise**2
-    result = output_feedback_cost(part, Cy, variances, weights, effort, limits[chosen], None, design_noise=extra)
-    C = np.zeros((len(SENSORS), system.A.shape[0]))
-    C[:, : Cy.shape[1]] = Cy
+    result = output_feedback_cost(part, C, variances, weights, effort, limits[chosen], None, design_noise=extra)
     plant = _plant_on_plate(plant_robot, PLATE_UNDER_WHEEL)
     plant.load_state_vector(loop.equilibrium[: loop.n_plant])
     m = plant.measure()
     readings = np.array([*m.motor_angles, m.wheel_angle, m.body_angle, m.body_rate])
-    return LoopDesign(system.A, part.B, loop.drive, C, readings, result.K, result.L, tuple(chosen), result.total)
+    return LoopDesign(part.A, part.B, loop.drive, C, readings, result.K, result.L, tuple(chosen), result.total)
 
 
 class LqgLoop:
