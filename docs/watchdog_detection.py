@@ -1,8 +1,8 @@
 """The stale-sensor watchdog's detection time per frozen channel (the table in docs/controller.md).
 
 The default rough-floor drive; one channel (or the whole measurement) frozen at t = 2 s by
-:func:`wbc_twmm.watchdog.freeze`; each run ends 5 s after the freeze or earlier by a fault or a fall. The same run
-with the watchdog switched off gives what the freeze does on its own.
+:func:`wbc_twmm.watchdog.freeze`; each run ends 5 s after the freeze or earlier by a fault (the channel it names in
+brackets) or a fall. The same run with the watchdog switched off gives what the freeze does on its own.
 
 Run: ``python docs/watchdog_detection.py [--after 5]``.
 """
@@ -10,6 +10,7 @@ Run: ``python docs/watchdog_detection.py [--after 5]``.
 from __future__ import annotations
 
 import argparse
+import re
 
 from wbc_twmm import DriveProfile, Plant, WholeBodyController, load_robot
 from wbc_twmm.simulation import simulate
@@ -21,13 +22,17 @@ FREEZE_AT = 2.0
 
 
 def run(channel: str, after: float, watchdog: bool) -> tuple[str, float]:
-    """(status, seconds from the freeze to the end of the run)."""
+    """(status, with the channel a fault names; seconds from the freeze to the end of the run)."""
     plant = Plant(load_robot(), terrain=rough_floor())
     freeze(plant, channel, FREEZE_AT)
     controller = WholeBodyController(load_robot(), drive=DriveProfile())
     controller.watchdog.enabled = watchdog
     log = simulate(plant, controller, FREEZE_AT + after)
-    return log.status, float(log.arrays["t"][-1]) - FREEZE_AT
+    status = log.status
+    if status == "sensor_fault":
+        named = re.search(r"channel (.+?) is stale", log.metadata["status_detail"])
+        status += f" ({named.group(1) if named else log.metadata['status_detail']})"
+    return status, float(log.arrays["t"][-1]) - FREEZE_AT
 
 
 def main() -> None:

@@ -42,7 +42,7 @@ def test_a_frozen_channel_that_makes_the_robot_fall_is_detected_first(channel):
 
 @pytest.mark.parametrize("channel", [c for c in FREEZABLE if c not in ("measurement", "wheel encoder", "gyro")])
 def test_every_frozen_channel_is_named_in_the_fault(channel):
-    log = _run(channel, FREEZE_AT + 2.0)
+    log = _run(channel, FREEZE_AT + 2.5)  # the slowest, arm 1's encoder, is detected 1.8 s after the freeze
     assert log.status == "sensor_fault", log.metadata["status_detail"]
     assert f"channel {channel} " in log.metadata["status_detail"]
     assert abs(log.arrays["theta_body"]).max() < 0.3  # stopped well before a fall

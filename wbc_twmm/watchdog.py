@@ -18,9 +18,25 @@ the whole measurement: 0.19 s, the wheel encoder 0.25 s, the gyro 0.66 s, the ar
   of the commanded motion allowed as tracking error. A tick whose command saturated the motor's current adds no
   acceleration (it was not realised). The encoder is stale when a count is overdue for 20 ticks in a row. A
   joint at rest (a ≈ 0, v̂₀ → 0) never trips it. The wheel motor's command is the absolute wheel acceleration
-  θ̈w_ref, which its DOB (on the motor's own, relative angle) imposes on the encoder's angle. What it cannot
-  see: an encoder frozen at a quiet moment, while the controller, blind to the joint's motion, commands none
-  (``docs/controller.md``).
+  θ̈w_ref, which its DOB (on the motor's own, relative angle) imposes on the encoder's angle. What this rule
+  cannot see: an encoder frozen at a quiet moment, while the controller, blind to the joint's motion, commands
+  none. The DOB then takes the motor's true motion for a load: with the rate estimate at zero its estimate
+  integrates the commanded acceleration (dτ̂dis/dt = g_dis·Mn·q̈ref), the current drifts and the joint truly turns.
+- **arm encoders, held joint's torque** (the rule above's blind spot): a held motor passes its torque Kt·I to
+  the link through the spring. The joint is a motor J_m·θ̈m = Kt·I − τs − D·θ̇m on a spring τs to a link whose row
+  is M_jj·θ̈l = τs − τint − L (τint the rigid model's gravity + Coriolis torque the controller computes, L what it
+  leaves out: the axle's and the body's accelerations, the other joints' reactions). With θl = θm − δ (δ the
+  spring's deflection) the two add to (J_m + M_jj)·θ̈m − M_jj·δ̈ = Kt·I − τint − L − D·θ̇m; twice integrated over the
+  hold, ∬(Kt·I − τint) = (J_m + M_jj)·(Δθm − θ̇m₀·T) − M_jj·(Δδ − δ̇₀·T) + ∬L + D·∫Δθm. Bounds: |Δθm| ≤ m·r and
+  |θ̇m₀| ≤ |v̂₀| + δv as above; with the motor held the link rings at ω = √(K/M_jj), and a load step ΔT swings its
+  deflection by 2ΔT/K at a rate up to ω·ΔT/K, so M_jj·|Δδ − δ̇₀·T| ≤ ΔT·(2/ω² + T/ω); |L| ≤ m·|c|·a with m·|c|
+  the first moment of the links beyond the joint (Pinocchio, nominal pose) and a = ``axle_acceleration``
+  (0.5 m/s², 1.5x the default drive's 0.34 m/s² peak), so |∬L| ≤ L·T²/2; D·∫Δθm ≤ D·m·r·T (2e-7·T N·m·s²,
+  negligible). A count is overdue (the same 20 ticks in a row) when |∬(Kt·I − τint)| >
+  (J_m + M_jj)·(m·r + (|v̂₀| + δv)·T) + ΔT·(2/ω² + T/ω) + L·T²/2. Kt·I is the measured current's torque (what
+  acted, saturated or not); τint the previous tick's. A joint at rest carries Kt·I = τint + L and never trips
+  it; a load beyond L that the model does not know (a payload picked up after the start), on a joint held
+  still for about 0.2 s or longer, would.
 - **inclinometer and gyro** (unquantised in :class:`~wbc_twmm.plant.SensorParams`; noise optional): the body of a
   balancing robot is never exactly still, and noise makes every sample differ, so a reading bit-for-bit equal
   to the previous one for ``hold_ticks`` ticks (5 ms) is stale.
@@ -121,7 +137,8 @@ class StaleSensorWatchdog:
     The controller runs it inside its tick (:mod:`wbc_twmm._controller_kernels`); :meth:`check` runs it alone.
 
     Args:
-        robot: the nominal model (the motors' inertias, torque constants and current limits).
+        robot: the nominal model (the motors' inertias, torque constants, current limits and stiffnesses; the
+            links' inertias and first moments at the nominal pose).
         wheel_inertia: the wheel motor's nominal inertia [kg·m²] (the controller's).
         sensors: the sensor model (encoder steps, noise) the thresholds are designed from.
         period: the control period Ts [s].
@@ -206,7 +223,8 @@ class StaleSensorWatchdog:
         Args:
             m: the measurement.
             expected: the controller's previous tick (``_watchdog_kernels``' layout: commanded accelerations,
-                rate estimates, commanded currents); zeros (a robot at rest) when omitted.
+                rate estimates, commanded currents, the arm's τint); zeros when omitted (a robot at rest that
+                carries no load: a held arm encoder whose current carries torque then trips the torque rule).
 
         Raises:
             SensorFault: naming the stale channel.
