@@ -458,3 +458,99 @@ def test_limits_are_sized_by_a_floating_base_model():
     com.set_target(pin.centerOfMass(model, model.createData(), robot.q0))
     sol = TaskStack(model, [com], method="qp", limits=limits, qp_shortcut=False).solve(Configuration(model, q))
     assert np.all(sol.qdd_joints <= ub + 1e-7)
+
+
+def _general_path(stack: TaskStack) -> TaskStack:
+    """The same stack without its compiled fast path (TaskStack._fast_plan), solved by the general numpy path."""
+    stack._fast = None
+    return stack
+
+
+def _count_pinv(monkeypatch) -> list:
+    """Counts the general path's pseudo-inverses (``weighted_pinv``): the fast path computes none."""
+    import wbc_twmm.stack as stack_module
+
+    calls = []
+    original = stack_module.weighted_pinv
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(stack_module, "weighted_pinv", spy)
+    return calls
+
+
+def _fast_cases(panda):
+    """(model, config, levels, method, joints, weights) of every fast-path shape: 3- and 6-row primaries alone, with
+    a reference on every joint (eq 29 and eq 31), and a floating base's posture on its actuated joints (projected)."""
+    from wbc_twmm.tasks import FrameTask, load_example_robot
+
+    rng = np.random.default_rng(4)
+    q = PANDA_HOME + rng.uniform(-0.2, 0.2, panda.nq)
+    config = Configuration(panda, q, rng.uniform(-0.5, 0.5, panda.nv))
+    weights = rng.uniform(0.5, 2.0, 7)
+    for method in ("nullspace", "paper", "qp"):
+        com = CoMTask(panda, kp=100.0, kd=20.0)
+        com.set_target(pin.centerOfMass(panda, panda.createData(), q) + [0.04, -0.02, 0.03])
+        posture = PostureTask(panda, PANDA_ARM, kp=25.0, kd=10.0)
+        posture.set_target(PANDA_HOME[:7])
+        yield panda, config, (com, posture), method, PANDA_ARM, weights
+        hand = FrameTask(panda, "panda_hand", kp=50.0, kd=10.0)
+        hand.set_target(pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.1, 0.2), np.array([0.4, 0.1, 0.5])))
+        yield panda, config, (hand,), method, PANDA_ARM, weights
+    solo = load_example_robot("solo12")
+    model = solo.model
+    q = pin.integrate(model, solo.q0, rng.uniform(-0.1, 0.1, model.nv))
+    config = Configuration(model, q, rng.uniform(-0.3, 0.3, model.nv))
+    for method in ("nullspace", "qp"):
+        com = CoMTask(model, kp=100.0, kd=20.0)
+        com.set_target(pin.centerOfMass(model, model.createData(), solo.q0) + [0.05, 0.0, -0.02])
+        posture = PostureTask(model, kp=10.0, kd=6.0)  # the 12 leg joints: a projected level on some joints
+        posture.set_target(solo.q0[7:])
+        yield model, config, (com, posture), method, None, rng.uniform(0.5, 2.0, model.nv)
+
+
+def test_the_fast_path_solves_what_the_general_path_solves(panda, monkeypatch):
+    """Every stack shape the compiled fast path takes gives the general path's q̈ (to rounding), without a single
+    ``weighted_pinv``, the same status and residuals; the primary of a projected stack stays exact."""
+    calls = _count_pinv(monkeypatch)
+    for model, config, levels, method, joints, weights in _fast_cases(panda):
+        fast = TaskStack(model, list(levels), method=method, joints=joints, weights=weights)
+        general = _general_path(TaskStack(model, list(levels), method=method, joints=joints, weights=weights))
+        assert fast._fast is not None
+        before = len(calls)
+        sol = fast.solve(config)
+        assert len(calls) == before, (method, [t.name for t in levels])  # no general-path inverse was needed
+        residuals = sol.residuals
+        reference = general.solve(config)
+        assert len(calls) > before
+        scale = 1.0 + np.abs(reference.qdd).max()
+        np.testing.assert_allclose(sol.qdd, reference.qdd, rtol=0, atol=1e-11 * scale)
+        assert sol.status is reference.status is Status.SOLVED
+        np.testing.assert_allclose(residuals, reference.residuals, rtol=1e-9, atol=1e-10)
+        if method != "paper" or len(levels) == 1:  # eq 31 adds its reference unprojected: no exact primary
+            first = levels[0]
+            first.update(config)
+            drift = 0.0 if method == "paper" else first.drift
+            assert np.abs(first.jacobian @ sol.qdd + drift - first.acceleration).max() < 1e-9
+
+
+def test_the_fast_path_damps_where_the_general_path_does(robot, panda):
+    """A request beyond ε·max_step widens the damped band (ε_k = ‖r‖/max_step): the fast path must decline, and
+    the answer is the general path's damped one, said so in the status (a 2-row primary used to be inverted
+    undamped there: the closed form tested σ² against ε², not ε_k²)."""
+    for axes, method in (("xz", "nullspace"), ("x", "nullspace"), ("xz", "paper")):
+        config, _, rrc = twmm_problem(robot)
+        cog = CoMTask(robot.model, subtree="body", relative_to="body", axes=axes, kp=400.0, kd=40.0, name="cog")
+        cog.set_target(np.zeros(len(axes)))
+        cog.update(config)
+        cog.set_target(cog.position + 0.3)  # a few tens of m/s² asked: ‖b‖/max_step ≫ ε for max_step = 1
+        kwargs = dict(method=method, joints=BODY_ARM, weights=W, max_step=1.0)
+        fast = TaskStack(robot.model, [cog, rrc], **kwargs)
+        assert fast._fast is not None
+        sol = fast.solve(config)
+        reference = _general_path(TaskStack(robot.model, [cog, rrc], **kwargs)).solve(config)
+        assert reference.status is Status.DEGRADED and "damped" in reference.message
+        assert sol.status is Status.DEGRADED and "damped" in sol.message
+        np.testing.assert_allclose(sol.qdd, reference.qdd, rtol=0, atol=1e-12)
