@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import float64, int64, njit, void
 
 from ._observer_kernels import (
     WHEEL_PARAMS,
@@ -258,7 +258,12 @@ def block(name: str) -> slice:
     return slice(start, start + _SIZES[name])
 
 
-@njit(cache=True)
+# Each kernel is compiled once, eagerly, for the argument types WholeBodyController passes (flat C arrays, float
+# scalars); ``drift`` is any 1-D float array (the null-space method passes a strided view): one specialisation each.
+_VEC, _MAT, _INDEX = float64[::1], float64[:, ::1], int64[::1]
+
+
+@njit(int64(float64, _VEC, float64, float64, float64, _VEC, float64, _VEC, _INDEX, _VEC, _VEC, _VEC, _VEC), cache=True)
 def front(t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_current, B, ix, q, v, dog, limits):
     """Step 1 of the tick; returns 0, or the channel code of a non-finite or stale reading (see ``watch``)."""
     check = t + wheel_angle + body_angle_reading + gyro + wheel_current
@@ -318,7 +323,7 @@ def front(t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_curr
     return 0
 
 
-@njit(cache=True)
+@njit(void(_VEC, _VEC, _INDEX, _VEC), cache=True)
 def links(nle, B, ix, q):
     """Step 2: τint [N·m] and the links' angles θm − τint/K in q (their static deflection).
 
@@ -330,7 +335,40 @@ def links(nle, B, ix, q):
         q[ix[I_Q_ARM + i]] = B[ANGLES + i] - tau / B[STIFFNESS + i]
 
 
-@njit(cache=True)
+@njit(void(_VEC), cache=True)
+def tail(B):
+    """Step 4: wheel stabiliser (eq 38-47), wheel DOB, and the acceleration control of every motor [A]."""
+    wheel_acc = wheel_update(
+        B[WHEEL : WHEEL + WHEEL_PARAMS], B[INTERACTION : INTERACTION + 3], B[S_WHEEL : S_WHEEL + 4], B[THETA0],
+        B[RATE0], B[WHEEL_ABS], B[WHEEL_RATE], B[DRIVE_CMD], B[DRIVE_CMD + 1], B[DRIVE_CMD + 2], B[DRIVE_CMD + 3],
+        B[QDD + 1 : QDD + 4],
+    )  # fmt: skip
+    observe(
+        B[WDOB_DECAY : WDOB_DECAY + 1], B[WDOB_GAIN : WDOB_GAIN + 1], B[WDOB_KT : WDOB_KT + 1],
+        B[WDOB_MR : WDOB_MR + 1], B[S_WDOB : S_WDOB + 2], B[WHEEL_CURRENT : WHEEL_CURRENT + 1],
+        B[WHEEL_MOTOR_RATE : WHEEL_MOTOR_RATE + 1], B[ZERO : ZERO + 1], B[WHEEL_DIS : WHEEL_DIS + 1],
+    )  # fmt: skip
+    for i in range(3):
+        limit = B[ARM_LIMIT + i]
+        current = (B[ARM_INERTIA + i] * B[QDD + 1 + i] + B[TAU_DIS + i]) / B[ARM_KT + i]
+        B[OUT + i] = min(max(current, -limit), limit)
+    limit = B[WHEEL_LIMIT]
+    current = (B[WHEEL_INERTIA] * wheel_acc + B[WHEEL_DIS]) / B[WHEEL_KT]
+    B[OUT + 3] = min(max(current, -limit), limit)
+    B[WHEEL_ACC] = wheel_acc
+    B[X_CMD] = B[DRIVE_CMD]
+    B[X_WHEEL] = B[ODOMETRY_RADIUS] * B[WHEEL_ABS]
+    for i in range(3):  # what the watchdog expects of the next measurement (_watchdog_kernels' layout)
+        B[EXPECTED + i] = B[QDD + 1 + i]
+        B[EXPECTED + 4 + i] = B[MOTOR_RATE + i]
+        B[EXPECTED + 8 + i] = B[OUT + i]
+        B[EXPECTED + 12 + i] = B[TAU_INT + i]
+    B[EXPECTED + 3] = wheel_acc
+    B[EXPECTED + 7] = B[WHEEL_MOTOR_RATE]
+    B[EXPECTED + 11] = B[OUT + 3]
+
+
+@njit(int64(_VEC, _VEC, _MAT, _MAT, float64[:], _VEC, _INDEX, _VEC, _VEC), cache=True)
 def back(com, origin, jac_com, jac_origin, drift, B, ix, q, v):
     """Step 3: COG task, observers, RRC reference and the stack's solve, then :func:`tail` (see the module doc).
 
@@ -365,7 +403,8 @@ def back(com, origin, jac_com, jac_origin, drift, B, ix, q, v):
         B[RRC_ERR : RRC_ERR + 4], B[RRC_RATE : RRC_RATE + 4], B[RRC_ACC : RRC_ACC + 4],
     )  # fmt: skip
     method = B[METHOD]
-    A = B[AMAT : AMAT + 8].reshape((2, 4))
+    # A strided 2-D view and a run-time flag, as TaskStack._solve_fast passes them: one compiled prioritised_solve
+    A = B[AMAT : AMAT + 8].reshape((2, 4))[:, :]
     for k in range(4):
         B[PHI + k] = B[RRC_ACC + ix[I_TO_STACK + k]]
         col = ix[I_V_COLS + k]
@@ -374,8 +413,9 @@ def back(com, origin, jac_com, jac_origin, drift, B, ix, q, v):
     for r in range(2):
         B[BVEC + r] = B[COG_ACC + r] - drift[r] if method == METHOD_NULLSPACE else B[COG_ACC + r]
     qdd = B[QDD : QDD + 4]
+    has_phi = A.shape[1] == 4  # the RRC reference φ on every stack joint (always there; not a compile-time constant)
     solved = prioritised_solve(
-        A, B[BVEC : BVEC + 2], B[W_INV : W_INV + 4], B[PHI : PHI + 4], True, method == METHOD_NULLSPACE, B[EPS2], qdd
+        A, B[BVEC : BVEC + 2], B[W_INV : W_INV + 4], B[PHI : PHI + 4], has_phi, method == METHOD_NULLSPACE, B[EPS2], qdd
     )
     if method == METHOD_QP:  # the current limits as acceleration bounds: |Mn·q̈ + τ̂dis| ≤ Ktn·I_max
         B[LO], B[HI] = -math.inf, math.inf
@@ -393,36 +433,3 @@ def back(com, origin, jac_com, jac_origin, drift, B, ix, q, v):
                 return BOUND_ACTIVE
     tail(B)
     return FAST
-
-
-@njit(cache=True)
-def tail(B):
-    """Step 4: wheel stabiliser (eq 38-47), wheel DOB, and the acceleration control of every motor [A]."""
-    wheel_acc = wheel_update(
-        B[WHEEL : WHEEL + WHEEL_PARAMS], B[INTERACTION : INTERACTION + 3], B[S_WHEEL : S_WHEEL + 4], B[THETA0],
-        B[RATE0], B[WHEEL_ABS], B[WHEEL_RATE], B[DRIVE_CMD], B[DRIVE_CMD + 1], B[DRIVE_CMD + 2], B[DRIVE_CMD + 3],
-        B[QDD + 1 : QDD + 4],
-    )  # fmt: skip
-    observe(
-        B[WDOB_DECAY : WDOB_DECAY + 1], B[WDOB_GAIN : WDOB_GAIN + 1], B[WDOB_KT : WDOB_KT + 1],
-        B[WDOB_MR : WDOB_MR + 1], B[S_WDOB : S_WDOB + 2], B[WHEEL_CURRENT : WHEEL_CURRENT + 1],
-        B[WHEEL_MOTOR_RATE : WHEEL_MOTOR_RATE + 1], B[ZERO : ZERO + 1], B[WHEEL_DIS : WHEEL_DIS + 1],
-    )  # fmt: skip
-    for i in range(3):
-        limit = B[ARM_LIMIT + i]
-        current = (B[ARM_INERTIA + i] * B[QDD + 1 + i] + B[TAU_DIS + i]) / B[ARM_KT + i]
-        B[OUT + i] = min(max(current, -limit), limit)
-    limit = B[WHEEL_LIMIT]
-    current = (B[WHEEL_INERTIA] * wheel_acc + B[WHEEL_DIS]) / B[WHEEL_KT]
-    B[OUT + 3] = min(max(current, -limit), limit)
-    B[WHEEL_ACC] = wheel_acc
-    B[X_CMD] = B[DRIVE_CMD]
-    B[X_WHEEL] = B[ODOMETRY_RADIUS] * B[WHEEL_ABS]
-    for i in range(3):  # what the watchdog expects of the next measurement (_watchdog_kernels' layout)
-        B[EXPECTED + i] = B[QDD + 1 + i]
-        B[EXPECTED + 4 + i] = B[MOTOR_RATE + i]
-        B[EXPECTED + 8 + i] = B[OUT + i]
-        B[EXPECTED + 12 + i] = B[TAU_INT + i]
-    B[EXPECTED + 3] = wheel_acc
-    B[EXPECTED + 7] = B[WHEEL_MOTOR_RATE]
-    B[EXPECTED + 11] = B[OUT + 3]

@@ -2,7 +2,8 @@
 
 Plain arithmetic on small flat arrays, compiled with numba (``cache=True``: a new process loads the machine code
 from ``__pycache__`` instead of compiling it). Pinocchio's ``aba`` stays the source of the dynamics; a physics
-step of :class:`~wbc_twmm.plant.Plant` is ``forces`` (this module) -> ``pin.aba`` -> ``integrate`` (this module).
+step of :class:`~wbc_twmm.plant.Plant` is ``physics`` (this module: the forces) -> ``pin.aba`` -> ``physics`` (the
+semi-implicit Euler update).
 The physics is documented in :mod:`wbc_twmm.plant` and :mod:`wbc_twmm.terrain`; this module is its only
 implementation.
 
@@ -32,7 +33,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from numba import njit, typeof
+from numba import boolean, float64, int64, njit, typeof, types
 
 P_RADIUS = 0
 P_STIFFNESS = 1  # contact normal stiffness k [N/m]
@@ -112,7 +113,12 @@ def _views(buffer: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     )
 
 
-@njit(cache=True)
+# The terrain search is compiled once, eagerly, for read-only plates (Terrain.plate_array) and accepts the plant's
+# writable buffer as well: one specialisation for both callers.
+_PLATES = types.Array(float64, 1, "C", readonly=True)
+
+
+@njit(int64(_PLATES, float64, boolean), cache=True)
 def _first_start_above(plates: np.ndarray, x: float, strict: bool) -> int:
     """Binary search: the first plate whose start is >= x (``strict``: > x), as ``bisect_left``/``_right``."""
     low, high = 0, plates.shape[0] // 3
@@ -131,7 +137,7 @@ def _put(out: np.ndarray, at: int, x: float, z: float, nx: float, nz: float, dep
     out[at], out[at + 1], out[at + 2], out[at + 3], out[at + 4] = x, z, nx, nz, depth
 
 
-@njit(cache=True)
+@njit(int64(_PLATES, float64, float64, float64, float64[::1], int64), cache=True)
 def terrain_features(plates: np.ndarray, cx: float, cz: float, radius: float, out: np.ndarray, stride: int) -> int:
     """Every terrain feature a circle penetrates, written as rows (x, z, n_x, n_z, depth) of ``out``; their count.
 
@@ -273,18 +279,38 @@ def spring_torques(states: np.ndarray, buffer: np.ndarray, out: np.ndarray) -> N
 
 
 @njit(cache=True)
-def _forces(
-    state: np.ndarray,
-    params: np.ndarray,
-    index: np.ndarray,
-    plates: np.ndarray,
-    work: np.ndarray,
-    wheel_force: np.ndarray,
-    h: float,
+def physics(
+    buffer: np.ndarray, link_acc: np.ndarray, wheel_force: np.ndarray, h: float, integrate: bool, assemble: bool
 ) -> None:
+    """The plant's arithmetic on either side of ``pin.aba``: ``integrate`` one step, then ``assemble`` the next.
+
+    ``integrate``: semi-implicit Euler over h, v += h·a, then q += h·v (new v), with a = ``link_acc`` (aba's q̈,
+    kept in work) and the motor accelerations θ̈m that the last assembly left in work.
+
+    ``assemble``: everything before ``aba``: link-side generalised forces τ, motor accelerations θ̈m, the contact
+    force. τ_k = τs,k = K_k·(θm,k − q_k) + c_k·(θ̇m,k − q̇_k) on arm joint k; τ_w − τf on the wheel and −τ_w + τf on
+    the body, τ_w = K_t,w·i_w, τf = (D_w + D_0)·(θ̇w − θ̇0) + F_c·tanh((θ̇w − θ̇0)/v_0) (the tanh term bounded as
+    the contact friction is); J_m,k·θ̈m,k = K_t,k·i_k − τs,k − D_k·θ̇m,k.
+
+    :meth:`~wbc_twmm.plant.Plant.step` calls it to assemble, then ``aba``, then to integrate;
+    :meth:`~wbc_twmm.plant.Plant.advance` does both in one call between two substeps' ``aba``. One kernel for the
+    three uses: one compilation (the flags are run-time values, not compile-time constants).
+    """
+    state, params, index, work, plates = _views(buffer)
     nv = (state.shape[0] - 6) // 2
+    n = nv + 3
+    if integrate:
+        for i in range(nv):
+            work[n + i] = link_acc[i]
+            state[n + i] += h * link_acc[i]
+        for m in range(3):
+            state[n + nv + m] += h * work[nv + m]
+        for i in range(n):
+            state[i] += h * state[n + i]
+    if not assemble:
+        return
     iw, ib = int(index[2]), int(index[3])
-    q, v = state[: nv + 3], state[nv + 3 :]
+    q, v = state[:n], state[n:]
     for i in range(nv):
         work[i] = 0.0
     for m in range(3):
@@ -302,46 +328,6 @@ def _forces(
     work[iw] = wheel_torque - bearing
     work[ib] = -wheel_torque + bearing
     _contact(state, params, index, plates, work, wheel_force, h)
-
-
-@njit(cache=True)
-def forces(buffer: np.ndarray, wheel_force: np.ndarray, h: float) -> None:
-    """Everything before ``aba``: link-side generalised forces τ, motor accelerations θ̈m, the contact force.
-
-    τ_k = τs,k = K_k·(θm,k − q_k) + c_k·(θ̇m,k − q̇_k) on arm joint k; τ_w − τf on the wheel and −τ_w + τf on
-    the body, τ_w = K_t,w·i_w, τf = (D_w + D_0)·(θ̇w − θ̇0) + F_c·tanh((θ̇w − θ̇0)/v_0) (the tanh term bounded as
-    the contact friction is); J_m,k·θ̈m,k = K_t,k·i_k − τs,k − D_k·θ̇m,k.
-    """
-    state, params, index, work, plates = _views(buffer)
-    _forces(state, params, index, plates, work, wheel_force, h)
-
-
-@njit(cache=True)
-def _integrate(state: np.ndarray, link_acc: np.ndarray, work: np.ndarray, h: float) -> None:
-    nv = link_acc.shape[0]
-    n = nv + 3
-    for i in range(nv):
-        work[n + i] = link_acc[i]
-        state[n + i] += h * link_acc[i]
-    for m in range(3):
-        state[n + nv + m] += h * work[nv + m]
-    for i in range(n):
-        state[i] += h * state[n + i]
-
-
-@njit(cache=True)
-def integrate(buffer: np.ndarray, link_acc: np.ndarray, h: float) -> None:
-    """Semi-implicit Euler over h: v += h·a, then q += h·v (new v); ``link_acc`` (aba's q̈) is kept in work."""
-    state, _, _, work, _ = _views(buffer)
-    _integrate(state, link_acc, work, h)
-
-
-@njit(cache=True)
-def integrate_then_forces(buffer: np.ndarray, link_acc: np.ndarray, wheel_force: np.ndarray, h: float) -> None:
-    """:func:`integrate` this step, then :func:`forces` of the next one, in one call."""
-    state, params, index, work, plates = _views(buffer)
-    _integrate(state, link_acc, work, h)
-    _forces(state, params, index, plates, work, wheel_force, h)
 
 
 @njit(cache=True)

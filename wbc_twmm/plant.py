@@ -19,8 +19,8 @@ coupling with the link is neglected, as is usual for geared motors).
 
 Time stepping is semi-implicit (symplectic) Euler at ``dt`` (0.1 ms by default): velocities from the
 accelerations, then positions from the new velocities. ``tests/test_plant.py`` shows its energy behaviour. One
-step is one compiled kernel (the forces, :mod:`wbc_twmm._plant_kernels`), ``pin.aba`` and a second kernel (the
-update); :meth:`Plant.advance` runs a control period's substeps with one kernel call between two ``aba``.
+step is one compiled kernel call (the forces, :func:`wbc_twmm._plant_kernels.physics`), ``pin.aba`` and a second
+call of it (the update); :meth:`Plant.advance` runs a control period's substeps with one call between two ``aba``.
 
 **Friction bounded so that it cannot overshoot zero slip.** Both tanh frictions are explicit: the step's
 friction impulse h·F changes the slip s (the contact point's tangential velocity) by −h·W·F, with W = J·M⁻¹·Jᵀ
@@ -279,11 +279,7 @@ class Plant:
             [np.arange(state, params), params + _kernels.P_CURRENTS + np.arange(4), work + 2 * nv + 3 + np.arange(4)]
         )
         h, acc = float(dt), np.zeros(nv)
-        self._forces = _kernels.entry_point(_kernels.forces, self._buffer, self._wheel_force, h)
-        self._integrate = _kernels.entry_point(_kernels.integrate, self._buffer, acc, h)
-        self._integrate_then_forces = _kernels.entry_point(
-            _kernels.integrate_then_forces, self._buffer, acc, self._wheel_force, h
-        )
+        self._physics = _kernels.entry_point(_kernels.physics, self._buffer, acc, self._wheel_force, h, True, True)
         p = robot.params
         self._radius = p.wheel_radius
         self._wheel_limit = p.wheel_motor.current_limit
@@ -383,9 +379,10 @@ class Plant:
             h = float(dt)
         else:
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        buffer = self._buffer
-        self._forces(buffer, self._wheel_force, h)
-        self._integrate(buffer, pin.aba(self._model, self._data, self.q, self.v, self._tau, self._fext), h)
+        buffer, wheel_force, physics = self._buffer, self._wheel_force, self._physics
+        physics(buffer, self._link_acc, wheel_force, h, False, True)
+        acc = pin.aba(self._model, self._data, self.q, self.v, self._tau, self._fext)
+        physics(buffer, acc, wheel_force, h, True, False)
         self.t += h
 
     def advance(self, command: Command | None, steps: int) -> None:
@@ -402,17 +399,17 @@ class Plant:
             return
         h, t, buffer, wheel_force = self.dt, self.t, self._buffer, self._wheel_force
         model, data, q, v, tau, fext = self._model, self._data, self.q, self.v, self._tau, self._fext
-        aba, integrate_then_forces = pin.aba, self._integrate_then_forces
-        self._forces(buffer, wheel_force, h)
+        aba, physics = pin.aba, self._physics
+        physics(buffer, self._link_acc, wheel_force, h, False, True)
         for _ in range(steps - 1):
-            integrate_then_forces(buffer, aba(model, data, q, v, tau, fext), wheel_force, h)
+            physics(buffer, aba(model, data, q, v, tau, fext), wheel_force, h, True, True)
             t += h
-        self._integrate(buffer, aba(model, data, q, v, tau, fext), h)
+        physics(buffer, aba(model, data, q, v, tau, fext), wheel_force, h, True, False)
         self.t = t + h
 
     def _update_forces(self, h: float) -> None:
         """Recompute the forces and the contact summary of the current state (after the state was set)."""
-        self._forces(self._buffer, self._wheel_force, h)
+        self._physics(self._buffer, self._link_acc, self._wheel_force, h, False, True)
 
     @property
     def contact(self) -> _ContactState:
