@@ -305,22 +305,11 @@ def response(system: EdgeSystem, A_closed: np.ndarray, ticks: int = 20000) -> np
     return out
 
 
-class _Stub:
-    """A drive profile that always returns one sample (the closed loop's drive input, :func:`closed_loop_system`)."""
-
-    def __init__(self, sample: np.ndarray) -> None:
-        self._sample = tuple(float(v) for v in sample)
-
-    def sample(self, t: float) -> tuple[float, ...]:
-        return self._sample
-
-
 class _Offset:
     """A controller whose command has ``offset`` currents added (the closed loop's current input)."""
 
     def __init__(self, controller, offset: np.ndarray) -> None:
         self.controller, self.offset, self.gains = controller, offset, controller.gains
-        self.drive = controller.drive
         self.state_vector, self.load_state_vector = controller.state_vector, controller.load_state_vector
 
     def update(self, m):
@@ -335,20 +324,15 @@ class ClosedLoop:
     Attributes:
         system: the closed loop with the edge's shaping state and the output filters; its B is the input of
             currents [A] added to the controller's command (arm 1-3, wheel).
-        drive: the input of the controller's drive sample (x_cmd [m], ẋ_cmd, ẍ_cmd, x⃛_cmd) [per unit].
         keep: indices of the closed loop's state vector (plant, then controller) kept in ``system``.
         equilibrium: that state vector at the equilibrium (full).
         n_plant: size of the plant's state vector.
-        seen: the jump of the kept states per unit shaping state that the edge's push makes before the sensors
-            read them (the velocity impulse enters at the start of the period: the tick's readings see it).
     """
 
     system: EdgeSystem
-    drive: np.ndarray
     keep: np.ndarray
     equilibrium: np.ndarray
     n_plant: int
-    seen: np.ndarray
 
 
 def closed_loop_system(
@@ -358,7 +342,7 @@ def closed_loop_system(
 
     Through both step functions (:func:`wbc_twmm.certificate.linearise`, as the certificate does), with the
     floor-height input and the horizontal force on the axle as the edge's inputs, and currents added to the
-    controller's command and its drive sample as inputs. ``make_controller`` builds it from the plant's model; it
+    controller's command as the input. ``make_controller`` builds it from the plant's model; it
     must stand still (``drive=None``).
     """
     model = linearise_plant(robot)
@@ -380,17 +364,6 @@ def closed_loop_system(
         offset[i] = -1e-4
         currents[:, i] = (plus - shifted(x)) / 2e-4
     offset[:] = 0.0
-    sample = np.zeros(4)
-    controller.drive = _Stub(sample)
-    drive = np.empty((x.size, 4))
-    for i in range(4):
-        e = np.zeros(4)
-        e[i] = 1e-6
-        controller.drive = _Stub(sample + e)
-        plus = closed_loop_step(plant, controller)(x)
-        controller.drive = _Stub(sample - e)
-        drive[:, i] = (plus - closed_loop_step(plant, controller)(x)) / 2e-6
-    controller.drive = None
     mass = pin.crba(robot.model, robot.model.createData(), plant.q.copy())
     mass = np.triu(mass) + np.triu(mass, 1).T
     nv = robot.model.nv
@@ -407,10 +380,8 @@ def closed_loop_system(
     C[:, plant_rows] = model.C
     disturbance = push * force[keep] - rise * floor[keep]
     closed = _augment(J[np.ix_(keep, keep)], currents[keep], disturbance, C, plant_rows[model.base_z], inputs, period)
-    extra = np.zeros((closed.A.shape[0], 4))
-    extra[: keep.size] = drive[keep]
     plant.load_state_vector(x[: plant.state_vector().size])
-    return ClosedLoop(closed, extra, keep, x, plant.state_vector().size, push * impulse[keep])
+    return ClosedLoop(closed, keep, x, plant.state_vector().size)
 
 
 def closed_loop_cost(

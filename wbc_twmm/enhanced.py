@@ -42,7 +42,7 @@ from .balance import (
 )
 from .controller import ControllerState, _sensor_floats
 from .gains import Gains, designed
-from .lqg import LoopDesign, LqgLoop, design_loop
+from .lqg import PlantLoopDesign, PlantLqgLoop, design_plant_loop
 from .model import BODY_ARM_JOINTS, TwmmRobot
 from .observers import DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
 from .params import ARM_JOINTS
@@ -70,22 +70,32 @@ REACTION_GAIN_CAP = 60.0
 """Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, which rings (``docs/enhanced.md``)."""
 
 
-LQG_WEIGHTS = (1.0, 30.0)
-"""Weights (w_x, w_z) of the filtered COG error in the LQG loop's cost (:func:`enhanced_loop`)."""
+LQG_WEIGHTS = (0.0, 1.0)
+"""Weights (w_x, w_z) of the filtered COG error in the LQG loop's cost (:func:`enhanced_loop`): z only."""
 
-LQG_EFFORT = 1.0e-5
-"""Effort weight of the LQG loop's added arm currents, R = effort·diag(1/I_max²) (:func:`enhanced_loop`)."""
+LQG_EFFORT = 1.0e-3
+"""Effort weight of the LQG loop's added arm currents, R = effort·diag(1/I_max²) (:func:`enhanced_loop`): the
+least of those tried that the certificate calls stable on all three plants (``docs/enhanced.md``)."""
+
+LQG_FORCE_NOISE = 1.0e-2
+"""Velocity noise [rad/s per tick] the LQG loop's filter assumes besides the edges (:func:`enhanced_loop`)."""
 
 
 @lru_cache(maxsize=8)
-def enhanced_loop(robot: TwmmRobot, gains: Gains | None = None, rrc: bool = True) -> LoopDesign:
-    """The LQG loop of the enhanced design on the arm currents (:func:`wbc_twmm.lqg.design_loop`), cached.
+def enhanced_loop(robot: TwmmRobot, gains: Gains | None = None, rrc: bool = True) -> PlantLoopDesign:
+    """The LQG loop on the arm currents (:func:`wbc_twmm.lqg.design_plant_loop`), cached per robot and gains.
 
-    Designed on the closed loop of the nominal plant (sliding regime) with :class:`EnhancedController` without
-    it, weights :data:`LQG_WEIGHTS`, effort :data:`LQG_EFFORT`.
+    The gain designed on the closed loop of the nominal plant (sliding regime) with :class:`EnhancedController`
+    without it, weights :data:`LQG_WEIGHTS`, effort :data:`LQG_EFFORT`; the filter on the plant alone with
+    :data:`LQG_FORCE_NOISE`.
     """
-    return design_loop(
-        lambda _: EnhancedController(robot, gains, rrc=rrc, lqg=False), robot, LQG_WEIGHTS, LQG_EFFORT, (0, 1, 2)
+    return design_plant_loop(
+        lambda _: EnhancedController(robot, gains, rrc=rrc, lqg=False),
+        robot,
+        LQG_WEIGHTS,
+        LQG_EFFORT,
+        (0, 1, 2),
+        LQG_FORCE_NOISE,
     )
 
 
@@ -120,7 +130,8 @@ class EnhancedController:
         deflection_rate_cutoff: cutoff of the deflection's pseudo-derivative with ``link_side`` [rad/s].
         cog_joints: ``"body+arm"`` (eq 31's stack over θ0..θ3) or ``"arm"``.
         lqg: the output-feedback loop on top: ``True``: :func:`enhanced_loop` for these gains, ``False`` (default)
-            none, or a :class:`~wbc_twmm.lqg.LoopDesign` (``docs/enhanced.md``: not robust to the other plants).
+            none, or a :class:`~wbc_twmm.lqg.PlantLoopDesign` (``docs/enhanced.md``: measured, lowers z by
+            2% only at the gains the certificate allows).
 
     Raises:
         ValueError: an unknown method or ``cog_joints``, bad gains, or gains with the body-angle estimator
@@ -140,7 +151,7 @@ class EnhancedController:
         body_acceleration_cutoff: float = DEFAULT_BODY_ACCELERATION_CUTOFF,
         deflection_rate_cutoff: float = 50.0,
         cog_joints: str = "body+arm",
-        lqg: LoopDesign | bool = False,
+        lqg: PlantLoopDesign | bool = False,
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -205,7 +216,7 @@ class EnhancedController:
         self.last: ControllerState | None = None
         if lqg is True:
             lqg = enhanced_loop(robot, gains, rrc)
-        self._lqg = LqgLoop(lqg) if isinstance(lqg, LoopDesign) else None
+        self._lqg = PlantLqgLoop(lqg) if isinstance(lqg, PlantLoopDesign) else None
 
     # -- one tick --------------------------------------------------------------------------------------------
     def update(self, m: Measurement) -> Command:
@@ -215,8 +226,8 @@ class EnhancedController:
             SensorFault: a non-finite sensor value.
         """
         angles, currents = _sensor_floats(m)
-        sample = _STANDING if self.drive is None else self.drive.sample(m.t)
-        drive = sample
+        inner = self._inner_state() if self._lqg is not None else None  # before this tick's update
+        drive = _STANDING if self.drive is None else self.drive.sample(m.t)
         theta0, rate0 = m.body_angle, m.body_rate
         motor_rate = self._arm_rate.update_floats(angles)
         wheel_motor_rate = self._wheel_rate.update_floats([m.wheel_angle])[0]
@@ -249,7 +260,7 @@ class EnhancedController:
             max((self._wheel_inertia * wheel_acc + wheel_dis) / self._wheel_kt, -self._wheel_limit), self._wheel_limit
         )
         if self._lqg is not None:
-            arm_current = self._add_lqg(m, arm_current, sample)
+            arm_current = self._add_lqg(m, arm_current, wheel_current, inner)
         self.last = ControllerState(
             cog_measured=self._cog_task.position.copy(),
             cog_command=cog_target,
@@ -262,11 +273,13 @@ class EnhancedController:
         )
         return Command(arm_current, wheel_current)
 
-    def _add_lqg(self, m: Measurement, arm_current: np.ndarray, drive: tuple) -> np.ndarray:
-        """The LQG loop's arm currents added (within the limits), and its estimator advanced."""
+    def _add_lqg(self, m: Measurement, arm_current: np.ndarray, wheel_current: float, inner: np.ndarray) -> np.ndarray:
+        """The LQG loop's arm currents added (within the limits), and its filter advanced on the currents applied."""
         readings = np.array([*m.motor_angles, m.wheel_angle, m.body_angle, m.body_rate])
-        total = np.clip(arm_current + self._lqg.correct(readings), -self._arm_limit, self._arm_limit)
-        self._lqg.advance(total - arm_current, drive)
+        latched = np.array([*m.arm_currents, m.wheel_current])
+        added = self._lqg.correct(readings, inner, latched)
+        total = np.clip(arm_current + added, -self._arm_limit, self._arm_limit)
+        self._lqg.advance(np.array([*total, wheel_current]))
         return total
 
     def _interactive_torque(self, theta0: float, rate0: float, angles: list[float], rate: list[float]) -> np.ndarray:
@@ -318,12 +331,14 @@ class EnhancedController:
             self._wheel_dob,
         )
 
+    def _inner_state(self) -> np.ndarray:
+        return np.concatenate([*(o.state_vector() for o in self._observers()), self._wheel.state_vector()])
+
     def state_vector(self) -> np.ndarray:
-        """Every dynamic state of the controller as one vector (observers and the wheel's integrated command)."""
-        parts = [*(o.state_vector() for o in self._observers()), self._wheel.state_vector()]
-        if self._lqg is not None:
-            parts.append(self._lqg.state_vector())
-        return np.concatenate(parts)
+        """Every dynamic state of the controller as one vector (observers, the wheel's integrated command, LQG)."""
+        if self._lqg is None:
+            return self._inner_state()
+        return np.concatenate([self._inner_state(), self._lqg.state_vector()])
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Restore a :meth:`state_vector`."""

@@ -26,6 +26,12 @@ controller reading them can reach (``docs/enhanced.md`` has the derivation and t
    controllers do). Its cost per tick is tr(P·W) + tr(Kᵀ(R + BᵀPB)K·Σ), Σ the filter's a-posteriori error
    covariance; :func:`output_feedback_cost` evaluates it instead on the closed loop of plant and estimator by a
    Lyapunov solve (the edge's response and the noise's share separately), which does not rely on the formula.
+
+The bound is reached here by a controller that knows the linear model exactly. :func:`design_plant_loop` builds
+one that a robot can run on top of another controller (:class:`~wbc_twmm.enhanced.EnhancedController`'s ``lqg``):
+the LQ gain on the closed loop of the plant and that controller, on a Kalman filter of the plant alone fed by the
+sensors and the currents applied (so it does not depend on how the inner controller computes them), the inner
+controller's own states read as they are. Its measured effect is in ``docs/enhanced.md``.
 """
 
 from __future__ import annotations
@@ -123,6 +129,17 @@ class OutputFeedback:
     closed: np.ndarray
 
 
+def kalman_gain(A: np.ndarray, C: np.ndarray, W: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The steady Kalman filter of x' = A·x + w, y = C·x + v (covariances W, V per tick): (S, L).
+
+    S: the a-priori error covariance, from the filter Riccati equation (the dual of the control one); L: the
+    measurement update's gain, x̂⁺ = x̂⁻ + L·(y − C·x̂⁻). A 1e-24 floor on W keeps the equation regular where the
+    edges (rank one) do not reach.
+    """
+    S = solve_discrete_are(A.T, C.T, W + 1e-24 * np.eye(A.shape[0]), V)
+    return S, S @ C.T @ np.linalg.inv(C @ S @ C.T + V)
+
+
 def output_feedback_cost(
     system: EdgeSystem,
     Cy: np.ndarray,
@@ -132,7 +149,6 @@ def output_feedback_cost(
     limits: np.ndarray,
     neutral: int | None,
     edge_rate: float = EDGE_RATE,
-    design_noise: np.ndarray | None = None,
 ) -> OutputFeedback:
     """The LQG optimum of Σ (w_x·z_x² + w_z·z_z²) + uᵀRu per edge with the sensors ``Cy`` (module docstring).
 
@@ -141,9 +157,6 @@ def output_feedback_cost(
     system's state, which only the wheel encoder reads (nothing depends on it): the LQ gain is that of the system
     without it (the optimum does not depend on it, so its column is zero), and the costs are those of the loop
     without its drift. ``None`` when every state matters (a closed loop whose controller reads the wheel angle).
-    ``design_noise``: process-noise covariance per tick added to the edges' in the *filter's* design only (a
-    robust filter, :func:`design_loop`); the costs are still those of the true noise (edges and sensors), and
-    :attr:`OutputFeedback.formula` is then the separation formula of the filter's noise model.
     """
     A, B = system.A, system.B
     n = A.shape[0]
@@ -159,11 +172,9 @@ def output_feedback_cost(
     K[:, rest] = np.linalg.solve(R + Br.T @ Pr @ Br, Br.T @ Pr @ Ar)
     W = edge_rate * np.outer(system.x0, system.x0)
     V = np.diag(variances)
-    W_filter = W + (1e-24 * np.eye(n) if design_noise is None else design_noise)
-    S = solve_discrete_are(A.T, C.T, W_filter, V)  # the a-priori error covariance
-    L = S @ C.T @ np.linalg.inv(C @ S @ C.T + V)
+    S, L = kalman_gain(A, C, W, V)
     posterior = S - L @ C @ S
-    Wr = W_filter[np.ix_(rest, rest)]
+    Wr = W[np.ix_(rest, rest)]
     formula = (np.trace(Pr @ Wr) + np.trace(K.T @ (R + Br.T @ Pr @ Br) @ K @ posterior)) / edge_rate
     # The closed loop on [x (without the wheel angle), e = x − x̂⁻]: x̂⁺ = x − e⁺, e⁺ = (I − LC)·e − L·v,
     # u = −K·x̂⁺, x' = A·x + B·u, e' = A·e⁺ (+ the edge, in both x and e).
@@ -234,51 +245,58 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class LoopDesign:
-    """An LQG loop on top of a controller: its estimator and gain, designed on the linearised closed loop.
+class PlantLoopDesign:
+    """An LQG loop whose estimator models the plant alone (:func:`design_plant_loop`).
+
+    The estimator reads the sensors and the currents applied (inner controller's plus the loop's), so it does
+    not depend on how the inner controller computes them; the gain acts on the closed loop's state, the inner
+    controller's states read as they are.
 
     Attributes:
-        A, B, drive: the closed loop of plant and controller (:func:`wbc_twmm.bound.closed_loop_system`) with the
-            edge's shaping state and the output filters; B: the added currents it acts with; drive: the input of
-            the controller's drive sample.
-        C: the sensors (:data:`SENSORS`) on its states; readings: their values at the equilibrium.
-        K: u = −K·x̂⁺; L: x̂⁺ = x̂⁻ + L·(y − C·x̂⁻).
-        inputs: the currents it adds to (indices in arm 1-3, wheel).
-        predicted: the linear loop's Σ z² per edge [m²·tick] (edge and sensor noise), G_x and G_z.
+        A, B, C, L: the plant with the edge's shaping state (x_p, y), its current input, the sensors, the
+            Kalman gain.
+        K: the LQ gain on the closed loop's state [plant (kept), controller, shaping, filters].
+        plant_rows: where x_p's entries sit in the closed loop's state; latched_rows: the latched currents'.
+        n_controller: size of the inner controller's state (it follows the plant's in the closed loop's).
+        equilibrium: the closed loop's state at the equilibrium (kept entries), readings: the sensors there,
+        currents: the equilibrium currents [A].
+        cog: C_cog on x_p [m per unit state]; filter: the output filters' (A, B).
+        inputs: the currents the loop adds to (indices in arm 1-3, wheel).
     """
 
     A: np.ndarray
     B: np.ndarray
-    drive: np.ndarray
     C: np.ndarray
-    readings: np.ndarray
-    K: np.ndarray
     L: np.ndarray
+    K: np.ndarray
+    plant_rows: np.ndarray
+    latched_rows: np.ndarray
+    n_controller: int
+    equilibrium: np.ndarray
+    readings: np.ndarray
+    currents: np.ndarray
+    cog: np.ndarray
+    filter: tuple[np.ndarray, np.ndarray]
     inputs: tuple[int, ...]
-    predicted: np.ndarray
 
 
-def design_loop(
+def design_plant_loop(
     make_controller,
     robot: TwmmRobot,
     weights: tuple[float, float],
     effort: float,
     inputs: tuple[int, ...] = (0, 1, 2),
-    sensors: SensorParams | None = None,
     force_noise: float = 0.0,
-    sensor_scale: float = 1.0,
-) -> LoopDesign:
-    """The LQG loop (module docstring, steps 2-4) on the closed loop of the plant ``robot`` and ``make_controller``.
+) -> PlantLoopDesign:
+    """The LQ gain on the closed loop with ``make_controller``'s controller, on a Kalman filter of the plant alone.
 
-    ``make_controller(robot)`` builds the inner controller standing still; the plant is ``robot`` in the sliding
-    regime (:func:`wbc_twmm.bound.sliding`), as in the bound. ``force_noise`` [rad/s per tick]: the standard
-    deviation of white noise the filter assumes on every link and motor velocity besides the edges (a robust
-    filter: an estimator that trusts the model alone reads any mismatch as an edge; 0: the optimal filter);
-    ``sensor_scale``: the sensors' noise variances multiplied by it (a slower filter; 1: the sensors' own).
-    The edge's push is seen by the sensors in the tick it starts (:attr:`wbc_twmm.bound.ClosedLoop.seen`), so
-    the sensor rows read the shaping state through it.
+    The gain: :func:`wbc_twmm.bound.optimal_cost` on :func:`wbc_twmm.bound.closed_loop_system` (sliding regime).
+    The filter: the plant model of :func:`wbc_twmm.bound.linearise_plant` (wheel angle kept) with the edge's
+    shaping state, the sensors of :func:`measurement_model` with their noise (:func:`noise_variances`), the edges
+    as process noise, and ``force_noise`` [rad/s per tick]: white noise the filter assumes on every link and
+    motor velocity besides the edges (a filter that trusts the model alone reads any mismatch as an edge).
     """
-    from .bound import closed_loop_system, sliding  # noqa: PLC0415 (bound imports nothing of this module)
+    from .bound import closed_loop_system, edge_system, high_pass_filter, linearise_plant, optimal_cost, sliding  # noqa: PLC0415
 
     plant_robot = sliding(robot)
     loop = closed_loop_system(make_controller, plant_robot)
@@ -286,47 +304,84 @@ def design_loop(
     limits = np.array([a.current_limit for a in robot.params.arm] + [robot.params.wheel_motor.current_limit])
     chosen = list(inputs)
     part = EdgeSystem(system.A, system.B[:, chosen], system.Cz, system.x0, system.n_plant)
-    columns = loop.keep[loop.keep < loop.n_plant]
-    Cy = sensor_matrix(plant_robot, loop.equilibrium[: loop.n_plant], columns)
-    variances = sensor_scale * noise_variances(sensors)
-    C = np.zeros((len(SENSORS), system.A.shape[0]))
-    C[:, : Cy.shape[1]] = Cy
-    C[:, loop.keep.size] = Cy @ loop.seen[: Cy.shape[1]]  # the shaping state, read through the push it makes
-    n_plant = loop.n_plant - 4  # without the latched currents
-    velocities = [k for k, i in enumerate(loop.keep) if n_plant // 2 <= i < n_plant]
-    extra = np.zeros_like(system.A)
-    extra[velocities, velocities] = force_noise**2
-    result = output_feedback_cost(part, C, variances, weights, effort, limits[chosen], None, design_noise=extra)
+    _, K = optimal_cost(part, weights, effort, limits[chosen])
+    model = linearise_plant(plant_robot, wheel_angle=True)
+    edge = edge_system(model, plant_robot)
+    n = model.A.shape[0] + 1  # plant and shaping state
+    A, B = edge.A[:n, :n], edge.B[:n]
+    Cy = measurement_model(plant_robot, model)
+    C = np.hstack([Cy, np.zeros((Cy.shape[0], 1))])
+    W = EDGE_RATE * np.outer(edge.x0[:n], edge.x0[:n])
+    n_state = model.keep.size
+    W[range(n_state // 2, n_state), range(n_state // 2, n_state)] += force_noise**2  # the velocities
+    V = np.diag(noise_variances())
+    _, L = kalman_gain(A, C, W, V)
+    n_plant = loop.n_plant
+    plant_rows = np.searchsorted(loop.keep, model.keep)
+    latched_rows = np.searchsorted(loop.keep, np.arange(n_plant - 4, n_plant))
     plant = _plant_on_plate(plant_robot, PLATE_UNDER_WHEEL)
-    plant.load_state_vector(loop.equilibrium[: loop.n_plant])
+    plant.load_state_vector(loop.equilibrium[:n_plant])
     m = plant.measure()
     readings = np.array([*m.motor_angles, m.wheel_angle, m.body_angle, m.body_rate])
-    return LoopDesign(part.A, part.B, loop.drive, C, readings, result.K, result.L, tuple(chosen), result.total)
+    fa, fb, _, _ = high_pass_filter(model.period)
+    return PlantLoopDesign(
+        A,
+        B,
+        C,
+        L,
+        K,
+        plant_rows,
+        latched_rows,
+        loop.keep.size - n_plant + 1,
+        loop.equilibrium[loop.keep],
+        readings,
+        loop.equilibrium[n_plant - 4 : n_plant],
+        model.C,
+        (fa, fb[:, 0]),
+        tuple(chosen),
+    )
 
 
-class LqgLoop:
-    """The running estimator and gain of a :class:`LoopDesign` (its state: the a-priori estimate x̂⁻)."""
+class PlantLqgLoop:
+    """The running filter and gain of a :class:`PlantLoopDesign` (state: x̂⁻ of the plant, the output filters)."""
 
-    def __init__(self, design: LoopDesign) -> None:
+    def __init__(self, design: PlantLoopDesign) -> None:
         self.design = design
         self._prior = np.zeros(design.A.shape[0])
         self._posterior = self._prior.copy()
+        self._filters = np.zeros((2, design.filter[0].shape[0]))
 
-    def correct(self, readings: np.ndarray) -> np.ndarray:
-        """The measurement update on this tick's sensor readings (:data:`SENSORS`); returns the added currents."""
+    def correct(self, readings: np.ndarray, controller_state: np.ndarray, latched: np.ndarray) -> np.ndarray:
+        """The measurement update; the added currents from the gain on the closed loop's estimated state.
+
+        ``controller_state``: the inner controller's state before this tick's update; ``latched``: the currents
+        applied over the last period (the plant's latched currents).
+        """
         d = self.design
         self._posterior = self._prior + d.L @ (readings - d.readings - d.C @ self._prior)
-        return -d.K @ self._posterior
+        x = np.zeros(d.K.shape[1])
+        n_kept = d.equilibrium.size
+        x[d.plant_rows] = self._posterior[:-1]
+        x[d.latched_rows] = latched - d.currents
+        x[n_kept - d.n_controller : n_kept] = controller_state - d.equilibrium[n_kept - d.n_controller :]
+        x[n_kept] = self._posterior[-1]
+        x[n_kept + 1 :] = self._filters.ravel()
+        return -d.K @ x
 
-    def advance(self, applied: np.ndarray, drive: tuple[float, float, float, float]) -> None:
-        """The time update with the added currents as applied and the inner controller's drive sample."""
+    def advance(self, total: np.ndarray) -> None:
+        """The time update with the currents applied this period (arm 1-3, wheel) [A]."""
         d = self.design
-        self._prior = d.A @ self._posterior + d.B @ applied + d.drive @ np.asarray(drive)
+        fa, fb = d.filter
+        cog = d.cog @ self._posterior[:-1]
+        self._filters = self._filters @ fa.T + np.outer(cog, fb)
+        self._prior = d.A @ self._posterior + d.B @ (total - d.currents)
 
     def state_vector(self) -> np.ndarray:
-        """x̂⁻ (a copy)."""
-        return self._prior.copy()
+        """[x̂⁻, the filters' states] (a copy)."""
+        return np.concatenate([self._prior, self._filters.ravel()])
 
     def load_state_vector(self, state: np.ndarray) -> None:
         """Restore a :meth:`state_vector`."""
-        self._prior = np.array(state, dtype=float)
+        n = self._prior.size
+        self._prior = np.array(state[:n], dtype=float)
+        self._filters = np.array(state[n:], dtype=float).reshape(self._filters.shape)
