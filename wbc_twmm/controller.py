@@ -59,6 +59,7 @@ from .params import ARM_JOINTS
 from .plant import Command, Measurement, SensorParams
 from .stack import Status, TaskStack
 from .tasks import CoMTask, Configuration, JointLimits, ResonanceRatioTask
+from .tasks.configuration import subtree_com_drift
 from .watchdog import SensorFault, StaleSensorWatchdog, WatchdogSettings
 
 __all__ = ["METHODS", "ControllerState", "SensorFault", "WholeBodyController"]
@@ -202,8 +203,7 @@ class WholeBodyController:
         if not (task.root_id == task.origin_id == self._body and task.dim == 2):
             raise ValueError("the COG task must be the body subtree's COM relative to the body, on two axes")
         self._drift_data, self._zero_acceleration, self._cog_rows = model.createData(), np.zeros(model.nv), task._rows
-        self._drift_rotation = self._drift_data.oMi[self._body].rotation  # views, written by each pass
-        self._drift_acom = self._drift_data.acom[self._body]
+        self._cog_drift_reader = subtree_com_drift(model, self._drift_data, self._body, self._body)
         self._buffer, self._indices = self._build_buffer(robot, model)
         self._ticks = 0
         self._status = Status.SOLVED.value
@@ -345,14 +345,12 @@ class WholeBodyController:
     def _cog_drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """J̇·v of the COG task (eq 28) on its axes [m/s²], from one ``pin.centerOfMass`` pass at q̈ = 0.
 
-        The body subtree's COM acceleration less the body origin's: what :meth:`CoMTask.drift_at` reads through a
-        :class:`Configuration`, here without that object's state update and checks (q, v come from the tick).
+        The body subtree's COM acceleration less the body origin's, read by the same :func:`subtree_com_drift` as
+        :meth:`CoMTask.drift_at` through a :class:`Configuration`, here without that object's state update and
+        checks (q, v come from the tick).
         """
-        model, data = self._model, self._drift_data
-        pin.centerOfMass(model, data, q, v, self._zero_acceleration, True)
-        acc = self._drift_rotation.dot(self._drift_acom)  # Pinocchio 4 keeps the subtree's acom in the joint's frame
-        acc -= pin.getClassicalAcceleration(model, data, self._body, pin.LOCAL_WORLD_ALIGNED).linear
-        return acc[self._cog_rows]
+        pin.centerOfMass(self._model, self._drift_data, q, v, self._zero_acceleration, True)
+        return self._cog_drift_reader()[self._cog_rows]
 
     def _solve_with_stack(self) -> None:
         """Solve this tick's stack on the general path (damping or an active bound), then the wheel and currents."""

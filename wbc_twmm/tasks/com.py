@@ -140,7 +140,4 @@ class CoMTask(TrackingTask):
 
     def drift_at(self, configuration: Configuration) -> np.ndarray:
         """J̇·v [m/s²] on the task's axes at ``configuration``'s present state (what :attr:`drift` reads)."""
-        acc = configuration.com_drift(self.root_id)
-        if self.origin_id is not None:
-            acc -= configuration.joint_drift(self.origin_id)
-        return acc[self._rows]
+        return configuration.com_drift(self.root_id, self.origin_id)[self._rows]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -13,6 +14,37 @@ from .joints import JointSubset
 
 class StaleStateError(RuntimeError):
     """A quantity of an earlier tick was requested after the configuration moved on."""
+
+
+def subtree_com_drift(
+    model: pin.Model, data: pin.Data, root_joint_id: int, origin_joint_id: int | None = None
+) -> Callable[[], np.ndarray]:
+    """A reader of J̇·v of a subtree's centre of mass, optionally relative to a joint's origin, world axes [m/s²].
+
+    The reader returns a new (3,) array read from ``data`` after a q̈ = 0 pass ``pin.centerOfMass(model, data, q,
+    v, 0, True)`` (subtree quantities computed): the subtree's COM acceleration c̈_S (eq 28's J̇·v; Pinocchio 4
+    keeps ``data.acom[i]`` of a subtree i > 0 in the frame of joint i, rotated here into the world) less, with
+    ``origin_joint_id``, the classical acceleration of that joint's origin. This is the one implementation:
+    :meth:`Configuration.com_drift` (hence ``CoMTask``) and the whole-body controller's null-space tick both read
+    it. A closure over views of ``data`` (valid for its lifetime), as cheap as the inline code it replaces.
+
+    Args:
+        model: the Pinocchio model.
+        data: the ``Data`` the pass writes.
+        root_joint_id: the subtree's root joint (0: the whole robot, whose ``acom`` is in world axes).
+        origin_joint_id: the joint whose origin's drift is subtracted, or ``None``.
+    """
+    acom = data.acom[root_joint_id]  # views, rewritten by each pass
+    rotation = data.oMi[root_joint_id].rotation
+    get_classical, lwa = pin.getClassicalAcceleration, pin.LOCAL_WORLD_ALIGNED
+
+    def drift() -> np.ndarray:
+        acc = acom.copy() if root_joint_id == 0 else rotation.dot(acom)
+        if origin_joint_id is not None:
+            acc -= get_classical(model, data, origin_joint_id, lwa).linear
+        return acc
+
+    return drift
 
 
 class Configuration:
@@ -55,7 +87,7 @@ class Configuration:
         self._zero = np.zeros(model.nv)
         self._com: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # this tick's (position, Jacobian) per root
         self._translation_views: dict[int, np.ndarray] = {}
-        self._drift_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._com_drifts: dict[tuple[int, int | None], Callable[[], np.ndarray]] = {}
         self._frames: dict[int, pin.SE3] = {}  # this tick's frame placements (world)
         self._frame_jacobians: dict[tuple[int, int], np.ndarray] = {}  # this tick's (frame, reference) Jacobians
         self._frame_drifts: dict[tuple[int, int, bool], np.ndarray] = {}
@@ -198,17 +230,19 @@ class Configuration:
         self._joint_jac_ready = True
 
     # -- acceleration level (one pass at q̈ = 0) ------------------------------------------------------------------
-    def com_drift(self, root_joint_id: int) -> np.ndarray:
-        """Drift acceleration J̇·v of a subtree centre of mass in the world frame [m/s²], shape (3,)."""
+    def com_drift(self, root_joint_id: int, origin_joint_id: int | None = None) -> np.ndarray:
+        """Drift acceleration J̇·v of a subtree centre of mass in the world frame [m/s²], shape (3,) (a new array).
+
+        Args:
+            root_joint_id: the subtree's root joint (0: the whole robot).
+            origin_joint_id: a joint whose origin's drift (:meth:`joint_drift`) is subtracted, or ``None``.
+        """
         d = self._drift_data()
-        views = self._drift_views.get(root_joint_id)
-        if views is None:
-            views = self._drift_views[root_joint_id] = (d.oMi[root_joint_id].rotation, d.acom[root_joint_id])
-        rotation, acom = views
-        if root_joint_id == 0:
-            return acom.copy()
-        # Pinocchio 4 keeps the subtree quantities (i > 0) in the frame of joint i.
-        return rotation.dot(acom)
+        key = (root_joint_id, origin_joint_id)
+        reader = self._com_drifts.get(key)
+        if reader is None:
+            reader = self._com_drifts[key] = subtree_com_drift(self.model, d, root_joint_id, origin_joint_id)
+        return reader()
 
     def joint_drift(self, joint_id: int) -> np.ndarray:
         """Classical drift acceleration of a joint's origin at q̈ = 0, world axes [m/s²], shape (3,)."""
