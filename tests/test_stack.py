@@ -554,3 +554,48 @@ def test_the_fast_path_damps_where_the_general_path_does(robot, panda):
         assert reference.status is Status.DEGRADED and "damped" in reference.message
         assert sol.status is Status.DEGRADED and "damped" in sol.message
         np.testing.assert_allclose(sol.qdd, reference.qdd, rtol=0, atol=1e-12)
+
+
+def test_a_projected_level_with_structural_zeros_skips_eigh_and_keeps_strict_priority(monkeypatch):
+    """solo12 with its four feet (12 rows) then the COM (3) above a 12-row posture: the posture's projected gram has
+    rank 3 and nine exact zeros. It is inverted by the pivoted-Cholesky path (no ``eigh``), gives the eigenvalue
+    path's q̈, keeps the levels above, and reaches the posture's least-squares optimum in their null space (scipy)."""
+    from wbc_twmm.tasks import FramePositionTask, linalg, load_example_robot
+
+    solo = load_example_robot("solo12")
+    model = solo.model
+    rng = np.random.default_rng(7)
+    q = pin.integrate(model, solo.q0, rng.uniform(-0.1, 0.1, model.nv))
+    config = Configuration(model, q, rng.uniform(-0.3, 0.3, model.nv))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    feet = []
+    for foot in ("FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"):
+        task = FramePositionTask(model, foot, kp=50.0, kd=10.0)
+        task.set_target(data.oMf[model.getFrameId(foot)].translation + rng.uniform(-0.01, 0.01, 3))
+        feet.append(task)
+    com = CoMTask(model, kp=100.0, kd=20.0)
+    com.set_target(pin.centerOfMass(model, data, q) + [0.02, -0.01, 0.01])
+    posture = PostureTask(model, kp=10.0, kd=6.0)
+    posture.set_target(solo.q0[7:])
+    weights = rng.uniform(0.5, 2.0, model.nv)
+    stack = TaskStack(model, [Group(feet), com, posture], method="nullspace", weights=weights)
+    eigh_calls = []
+    eigh = np.linalg.eigh
+    monkeypatch.setattr(np.linalg, "eigh", lambda *a, **k: eigh_calls.append(1) or eigh(*a, **k))
+    sol = stack.solve(config)
+    assert sol.status is Status.SOLVED and not eigh_calls
+    x = sol.qdd_joints
+    monkeypatch.setattr(linalg, "_low_rank_inverse_if_above", lambda gram, eps2: None)
+    reference = stack.solve(config)
+    assert eigh_calls  # the eigenvalue path ran this time
+    np.testing.assert_allclose(x, reference.qdd_joints, rtol=0, atol=1e-9 * (1 + np.abs(x).max()))
+    # independent check: strict priority and the posture's least-squares optimum in the null space of the others
+    above = np.vstack([stack.levels[0].A, stack.levels[1].A])
+    b_above = np.concatenate([stack.levels[0].b, stack.levels[1].b])
+    np.testing.assert_allclose(above @ x, b_above, rtol=0, atol=1e-9)  # both feasible: met exactly
+    basis = null_space(above)
+    assert basis.shape[1] == 3  # 18 − 15: the posture's 12 rows see 3 directions
+    A3, b3 = stack.levels[2].A, stack.levels[2].b
+    u = np.linalg.lstsq(A3 @ basis, b3 - A3 @ x, rcond=None)[0]
+    assert np.linalg.norm(A3 @ basis @ u) < 1e-9  # no step in the null space improves the posture

@@ -55,6 +55,10 @@ def weighted_pinv(
             return jw.T @ inverse, False
     elif _above(gram, eps2):
         return np.linalg.solve(gram, jw).T, False  # G symmetric: (G⁻¹·J W⁻¹)ᵀ = W⁻¹Jᵀ·G⁻¹
+    if m >= 3 and not exact:
+        inverse = _low_rank_inverse_if_above(gram, eps2)
+        if inverse is not None:
+            return jw.T @ inverse, False
     lam, vec = np.linalg.eigh(gram)
     top = max(float(lam[-1]), 1.0)
     keep = lam > RANK_TOLERANCE * top
@@ -79,6 +83,52 @@ def _above(gram: np.ndarray, eps2: float) -> bool:
     except np.linalg.LinAlgError:
         return False
     return True
+
+
+def _low_rank_inverse_if_above(gram: np.ndarray, eps2: float) -> np.ndarray | None:
+    """G⁺ of a positive semi-definite G with structural zeros if its other eigenvalues exceed ε², else ``None``.
+
+    A projected level (rows A·P, P the null-space projector of the levels above) has more rows than P has rank,
+    so its gram has exact zeros that :func:`_above` refuses. A pivoted Cholesky factorisation G = L·Lᵀ + S stops
+    when the largest remaining diagonal is below the rank tolerance over m, so that ‖S‖ ≤ trace S is below
+    ``RANK_TOLERANCE``·max(max diag G, 1) ≤ ``RANK_TOLERANCE``·max(λ_max, 1): by Weyl's inequality the m − r
+    dropped eigenvalues are the eigenvalue path's structural zeros. The r others are at least those of L·Lᵀ (S is
+    positive semi-definite), i.e. of the r×r matrix M = Lᵀ·L, which a Cholesky factorisation of M − ε²·I tests:
+    the eigenvalue path's undamped case (same classification, no direction damped), without ``eigh`` (4.5 ms for a
+    29x29 gram with OpenBLAS's threads on a loaded 2-core machine). Then G⁺ = L·M⁻²·Lᵀ, to rounding of order
+    ‖S‖/λ_min, like the eigenvalue path's own.
+    """
+    m = gram.shape[0]
+    diag = gram.diagonal().copy()
+    top = max(float(diag.max()), 1.0)
+    if eps2 < RANK_TOLERANCE * max(float(np.trace(gram)), 1.0):
+        return None
+    low = np.zeros((m, m))
+    free = np.ones(m, dtype=bool)
+    tol = RANK_TOLERANCE * top / m
+    rank = 0
+    for k in range(m):
+        p = int(np.argmax(np.where(free, diag, -np.inf)))
+        d = float(diag[p])
+        if d <= tol:
+            break
+        col = (gram[:, p] - low[:, :k] @ low[p, :k]) / math.sqrt(d)
+        col[~free] = 0.0  # the pivots already taken (rounding-level values)
+        low[:, k] = col
+        diag -= col * col
+        free[p] = False
+        rank = k + 1
+    else:
+        return None  # full rank: not a structural-zero case (_above has refused it)
+    if rank == 0 or float(diag[free].sum()) >= RANK_TOLERANCE * top:
+        return None
+    low = low[:, :rank]
+    small = low.T @ low
+    try:
+        np.linalg.cholesky(small - eps2 * np.eye(rank))
+    except np.linalg.LinAlgError:
+        return None
+    return low @ np.linalg.solve(small, np.linalg.solve(small, low.T))
 
 
 def _inverse_3x3_if_above(gram: np.ndarray, eps2: float) -> np.ndarray | None:
