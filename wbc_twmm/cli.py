@@ -243,19 +243,20 @@ def _lines_type(text: str) -> list[int]:
     return lines
 
 
+def _add_output_folder(p: argparse.ArgumentParser, default: Path) -> None:
+    """``--out DIR`` of a ``run`` study (checked, with the folder's contents, before any simulation)."""
+    p.add_argument(
+        "--out", type=cli_types.output_path, default=default, metavar="DIR", help="output folder (default: %(default)s)"
+    )
+
+
 def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     from .controller import METHODS
     from .enhanced import BODY_DAMPING_CORNER, BODY_DAMPING_HF
     from .gains import Gains
     from .scenarios import DESIGNS, ROUGH_FLOOR_DURATION
 
-    p.add_argument(
-        "--out",
-        type=cli_types.output_path,
-        default=Path("out/rough_floor"),
-        metavar="DIR",
-        help="output folder (default: %(default)s)",
-    )
+    _add_output_folder(p, Path("out/rough_floor"))
     p.add_argument(
         "--plates",
         type=_plates_type,
@@ -341,13 +342,7 @@ def _add_paper_sim_arguments(p: argparse.ArgumentParser) -> None:
     from .controller import METHODS
     from .scenarios import PAPER_LINES, ROUGH_FLOOR_DURATION
 
-    p.add_argument(
-        "--out",
-        type=cli_types.output_path,
-        default=Path("out/paper_sim"),
-        metavar="DIR",
-        help="output folder (default: %(default)s)",
-    )
+    _add_output_folder(p, Path("out/paper_sim"))
     p.add_argument(
         "--lines",
         type=_lines_type,
