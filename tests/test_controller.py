@@ -366,8 +366,8 @@ class _SolverSpy:
         self.violations: list[float] = []
         solve = WarmQP.solve
 
-        def counted(qp, H, g, A, b, C, lo, hi, lb, ub):
-            x, ok, name = solve(qp, H, g, A, b, C, lo, hi, lb, ub)
+        def counted(qp, H, g, A, b, C, lo, hi, lb, ub, x0=None):
+            x, ok, name = solve(qp, H, g, A, b, C, lo, hi, lb, ub, x0)
             self.solved.append(ok)
             if lb is None:
                 self.margins.append(math.inf)

@@ -1,4 +1,9 @@
-"""QP back-ends by name: the same problem on proxsuite (warm), quadprog, daqp and OSQP gives the same answer."""
+"""QP back-ends by name: the same problem on proxsuite (warm), quadprog, daqp and OSQP gives the same answer.
+
+Every back-end gets the level with its equalities eliminated (x = x₀ + Z·y) and its answer polished onto the exact
+optimum of its active face (``wbc_twmm.tasks.qp``), so they agree to rounding where they solve; where one does not,
+the status says so (degraded, naming it) instead of returning a wrong answer.
+"""
 
 import numpy as np
 import pinocchio as pin
@@ -6,14 +11,12 @@ import pytest
 
 from wbc_twmm.stack import Status, TaskStack
 from wbc_twmm.tasks import CoMTask, Configuration, Dynamics, JointLimits, PostureTask, load_example_robot
-from wbc_twmm.tasks.contacts import PointContact
+from wbc_twmm.tasks.contacts import PlaneContact, PointContact
+from wbc_twmm.tasks.qp import WarmQP, polish, reduce_problem
 from wbc_twmm.tasks.solvers import installed_solvers
 
 BACKENDS = [s for s in ("proxqp", "quadprog", "daqp", "osqp") if s in installed_solvers()]
-# Tolerances: the active-set solvers are exact; proxsuite's and OSQP's are absolute on the KKT residuals. On the arm
-# problem below a 1e-8 change of the primary's residual moves the posture level's answer by ~3e-6 rad/s², so the
-# iterative solvers are run tight (OSQP fails its level 2 at 1e-12, and meets 1e-6 at 1e-10).
-EPS = {"proxqp": 1e-12, "osqp": 1e-10}
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning", "ignore::PendingDeprecationWarning")  # OSQP's
 
 
 @pytest.fixture(scope="module")
@@ -24,6 +27,11 @@ def ur5():
 @pytest.fixture(scope="module")
 def solo():
     return load_example_robot("solo12")
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return load_example_robot("talos")
 
 
 def arm_problem(robot):
@@ -40,13 +48,14 @@ def arm_problem(robot):
     return Configuration(model, q, v), [com, posture], limits, dyn
 
 
-def test_three_backends_agree_with_bounds_active(ur5):
+def test_four_backends_agree_with_bounds_active(ur5):
+    """All at the stack's default tolerance: measured spread 2e-12 rad/s² (it was 3.7e-6 for proxqp before the polish,
+    which needed eps_abs = 1e-12 to meet 1e-6)."""
     assert {"proxqp", "quadprog", "daqp"} <= set(BACKENDS)
     config, levels, limits, dyn = arm_problem(ur5)
     answers = {}
     for solver in BACKENDS:
-        eps = EPS.get(solver, 1e-10)
-        stack = TaskStack(ur5.model, levels, method="qp", limits=limits, dynamics=dyn, solver=solver, eps_abs=eps)
+        stack = TaskStack(ur5.model, levels, method="qp", limits=limits, dynamics=dyn, solver=solver)
         sol = stack.solve(config)
         assert sol.status is Status.DEGRADED and "bounds active" in sol.message, (solver, sol.message)
         answers[solver] = sol.qdd
@@ -56,7 +65,10 @@ def test_three_backends_agree_with_bounds_active(ur5):
         np.testing.assert_allclose(qdd, reference, atol=1e-6, err_msg=solver)
 
 
-def test_backends_agree_with_contacts_or_say_they_failed(solo):
+def test_backends_agree_with_point_contacts(solo):
+    """solo12 on four point contacts: q̈ and the net contact force agree; how the four feet share it (internal forces)
+    is set only by the 1e-8 force regularisation, so it is not compared. Before the reduction daqp failed the
+    posture level and OSQP ended 'solved inaccurate'; a back-end that fails must say so."""
     model = solo.model
     q = solo.q0.copy()
     v = np.random.default_rng(2).normal(0.0, 0.1, model.nv)
@@ -71,17 +83,97 @@ def test_backends_agree_with_contacts_or_say_they_failed(solo):
     for solver in BACKENDS:
         stack = TaskStack(model, [com, posture], method="qp", dynamics=dyn, contacts=feet, solver=solver)
         sol = stack.solve(config)
-        if solver in ("daqp", "osqp"):  # measured: daqp fails the posture level, OSQP ends 'solved inaccurate'
-            # at 1e-10: never a silent wrong answer, the failure is named and the levels above are kept
-            assert sol.status is not Status.SOLVED and f"ended with {solver}" in sol.message, (solver, sol.message)
+        if "ended with" in sol.message:
+            assert sol.status is not Status.SOLVED and solver in sol.message, (solver, sol.message)
             continue
-        assert sol.status is not Status.INFEASIBLE, (solver, sol.message)
-        # q̈ and the net contact force are unique; how four feet share it (internal forces) is set only by the
-        # 1e-8 force regularisation, within each solver's tolerance, so it is not compared
-        net = sum(sol.forces_world.values())
-        answers[solver] = np.concatenate([sol.qdd, net])
+        answers[solver] = np.concatenate([sol.qdd, sum(sol.forces_world.values())])
+    assert {"proxqp", "quadprog", "daqp"} <= set(answers)
     for solver, z in answers.items():
         np.testing.assert_allclose(z, answers["proxqp"], atol=1e-6, err_msg=solver)
+
+
+def talos_standing(robot, solver, with_posture):
+    """talos on both soles, a random velocity, posture 0.3 rad away, torques capped at 30 %: cones and torques bind."""
+    model = robot.model
+    rng = np.random.default_rng(0)
+    q, v = robot.q0.copy(), 0.1 * rng.standard_normal(model.nv)
+    com = CoMTask(model, kp=100.0, kd=20.0)
+    com.set_target(pin.centerOfMass(model, model.createData(), q) + [0.0, 0.05, -0.03])
+    posture = PostureTask(model, kp=10.0, kd=6.0)
+    posture.set_target(q[7:] + 0.3)
+    soles = [PlaneContact(model, f, length=0.2, width=0.1, mu=0.3) for f in ("left_sole_link", "right_sole_link")]
+    tau_max = 0.3 * model.effortLimit[6:]
+    dyn = Dynamics(actuated=robot.actuated_joints, tau_max=tau_max, passive=("root_joint",))
+    levels = [com, posture] if with_posture else [com]
+    stack = TaskStack(
+        model, levels, method="qp", dynamics=dyn, contacts=soles, limits=JointLimits.from_model(model), solver=solver
+    )
+    return Configuration(model, q, v), stack, com, soles, tau_max
+
+
+def test_humanoid_on_two_soles_with_bounds_binding_backends_agree_and_priority_holds(talos):
+    """The frozen levels of this problem are near-dependent (quadprog and daqp failed the posture level on icub's).
+
+    Recomputed with Pinocchio: the COM acceleration (pin.centerOfMass(q, v, q̈)) is the same with and without the
+    posture below it, to 1e-8 m/s², on every back-end (strict priority while bounds bind: the COM loses to them); the
+    soles do not accelerate; the torques hold their bounds. proxqp and quadprog agree on q̈ to 1e-6 (measured
+    6e-11 rad/s²); daqp fails the posture level (it calls it infeasible) and says so. OSQP is left out: it reaches
+    its iteration limit (50 000) at level 1 here, 4-8 s, and says so.
+    """
+    model, data = talos.model, talos.model.createData()
+    alone = {}
+    for solver in ("proxqp", "quadprog"):
+        config, stack, com, _, _ = talos_standing(talos, solver, with_posture=False)
+        pin.centerOfMass(model, data, config.q, config.v, stack.solve(config).qdd)
+        alone[solver] = data.acom[0].copy()
+    np.testing.assert_allclose(alone["quadprog"], alone["proxqp"], atol=1e-8)
+    answers = {}
+    for solver in [s for s in BACKENDS if s != "osqp"]:
+        config, stack, com, soles, tau_max = talos_standing(talos, solver, with_posture=True)
+        sol = stack.solve(config)
+        if solver in ("proxqp", "quadprog"):
+            assert sol.status is Status.DEGRADED and "bounds active" in sol.message, (solver, sol.message)
+        elif "ended with" in sol.message:
+            assert sol.status is not Status.SOLVED and solver in sol.message, (solver, sol.message)
+            continue
+        q, v = config.q, config.v
+        pin.centerOfMass(model, data, q, v, sol.qdd)
+        np.testing.assert_allclose(data.acom[0], alone["proxqp"], atol=1e-8, err_msg=solver)
+        assert np.linalg.norm(data.acom[0] - com.acceleration) > 0.1  # the bounds do bind on the primary
+        pin.forwardKinematics(model, data, q, v, sol.qdd)
+        pin.updateFramePlacements(model, data)
+        for c in soles:
+            acc = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
+            assert np.abs(acc - c.acceleration).max() < 1e-6, solver
+        assert np.all(np.abs(sol.tau) <= tau_max + 1e-6), solver
+        answers[solver] = sol.qdd
+    assert {"proxqp", "quadprog"} <= set(answers)
+    for solver, qdd in answers.items():
+        np.testing.assert_allclose(qdd, answers["proxqp"], atol=1e-6, err_msg=solver)
+
+
+def test_polish_lands_an_inexact_answer_on_the_exact_face_optimum():
+    """A loose proxqp answer (eps_abs 1e-4) is polished to the closed-form optimum of a QP with one binding row.
+
+    min ½|x − c|² s.t. x₀ + x₁ + x₂ = 1, x₀ ≤ 0.1: the optimum (found by hand from the KKT conditions) is
+    x = (0.1, ½(1 − 0.1) + ½(c₁ − c₂), ½(1 − 0.1) − ½(c₁ − c₂)) when the bound binds.
+    """
+    c = np.array([0.8, 0.3, -0.2])
+    H, g = np.eye(3), -c
+    A, b = np.ones((1, 3)), np.array([1.0])
+    C, lo, hi = np.array([[1.0, 0.0, 0.0]]), np.array([-np.inf]), np.array([0.1])
+    rest = 0.5 * (1.0 - 0.1)
+    exact = np.array([0.1, rest + 0.5 * (c[1] - c[2]), rest - 0.5 * (c[1] - c[2])])
+    red = reduce_problem(H, g, A, b, C, lo, hi, None, None)
+    loose = WarmQP(1e-4, 1000)
+    y, ok, _ = loose._core(red, np.zeros(len(red.q)))
+    assert ok and np.abs(red.x0 + red.Z @ y - exact).max() > 1e-9  # the core alone is only near the optimum
+    y, certified = polish(red, y, 1e-2)
+    assert certified
+    x = red.x0 + red.Z @ y
+    np.testing.assert_allclose(x, exact, atol=1e-13)
+    x, ok, _ = WarmQP(1e-4, 1000).solve(H, g, A, b, C, lo, hi, None, None)
+    assert ok and np.abs(x - exact).max() < 1e-13
 
 
 def test_unknown_solver_lists_the_installed_ones(ur5):

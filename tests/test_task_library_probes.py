@@ -49,7 +49,7 @@ def test_osqp_gets_sparse_matrices():
 
     OSQP 1.x still prints "Polishing not needed ..." on stdout whatever ``verbose`` says (osqp/osqp#785, open).
     """
-    qp = make_qp("osqp", 3, 1, 0, True, 1e-10, 1000)
+    qp = make_qp("osqp", 1e-10, 1000)
     H, g = np.eye(3), np.array([0.3, -0.6, 0.15])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -683,20 +683,9 @@ class TaskStack:
 
     # -- QP -------------------------------------------------------------------------------------------------------
     def _build_qps(self) -> list:
-        """One back-end per level (one for "qp-weighted"), sized for z = [q̈ of the stack's joints, forces]."""
-        n_pass = 0 if self._dyn is None or self._dyn.passive is None else self._dyn.passive.nv
-        n_hard = n_pass + sum(c.dim for c in self.contacts)
-        n_in = (0 if self._dyn is None else self._dyn.actuated.nv) + sum(len(c.cone) for c in self.contacts)
-        box = self._limits is not None or bool(self.contacts)
-        nz = self.n + self._nf
-        make = lambda n_eq: make_qp(self.solver, nz, n_eq, n_in, box, self._eps_abs, self._max_iter)  # noqa: E731
-        if self.method == "qp-weighted":
-            return [make(n_hard)]
-        qps, above = [], 0
-        for level in self.levels:
-            qps.append(make(above + len(level.excluded) + n_hard))
-            above += level.m
-        return qps
+        """One back-end per level (one for "qp-weighted"); each sizes its QPs from the reduced problems it is given."""
+        count = 1 if self.method == "qp-weighted" else len(self.levels)
+        return [make_qp(self.solver, self._eps_abs, self._max_iter) for _ in range(count)]
 
     def _hard(self, dyn, bounds, qdd: np.ndarray) -> _Hard:
         """The constraints every level keeps, over z = [q̈ (n), f (n_forces)]: dynamics, contacts, cones, bounds.
@@ -865,7 +854,8 @@ class TaskStack:
             A_eq = b_eq = None
             if blocks:
                 A_eq, b_eq = np.vstack(blocks), np.concatenate(values)
-            z, ok, name = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+            start = z_prev if k else None  # meets the frozen levels exactly: they are eliminated around it
+            z, ok, name = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub, start)
             if ok and not level.damped and np.abs(z[:n] - targets[k]).max() > 1e-9 * (1.0 + np.abs(targets[k]).max()):
                 # A bound moved the optimum away from the tie-break target, which then biases the level by O(ρ):
                 # proximal steps (the same QP, tie-break toward the last solution) shrink the bias geometrically,
@@ -873,7 +863,9 @@ class TaskStack:
                 # (icub, a foot primary beside a sole whose cone binds: 2.3e-8 m/s² after one step, ∝ ρ).
                 for step in range(_PROXIMAL_STEPS):
                     H, g = self._objective(level.A, level.b, _objective_scale(level.A), z[:n], z[n:], 0.0)
-                    z_next, ok_next, name_next = qp.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+                    z_next, ok_next, name_next = qp.solve(
+                        H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub, start
+                    )
                     if not ok_next:
                         if step == 0:
                             z, ok, name = z_next, ok_next, name_next
@@ -885,7 +877,7 @@ class TaskStack:
             if ok and not math.isfinite(float(z @ z)):
                 ok, name = False, f"{name} with a non-finite solution"
             if not ok:
-                rescued = self._rescue(H, g, A_eq, b_eq, hard)
+                rescued = self._rescue(H, g, A_eq, b_eq, hard, start)
                 if rescued is not None:
                     z, backup = rescued
                     ok = True
@@ -899,7 +891,7 @@ class TaskStack:
         self._note_active_bounds(z_prev, hard, targets, notes)
         return z_prev[:n], z_prev[n:] * self._force_unit, Status.SOLVED
 
-    def _rescue(self, H, g, A_eq, b_eq, hard: _Hard) -> tuple[np.ndarray, str] | None:
+    def _rescue(self, H, g, A_eq, b_eq, hard: _Hard, start=None) -> tuple[np.ndarray, str] | None:
         """(z, solver) of the same QP by an installed active-set solver after proxqp failed on it, else ``None``.
 
         proxqp's iterations can stall on a degenerate contact QP that an active-set method solves (icub with a
@@ -910,13 +902,13 @@ class TaskStack:
         if self._rescuer is None:
             installed = installed_solvers()
             backup = next((name for name in _RESCUE_SOLVERS if name in installed), None)
-            self._rescuer = False if backup is None else make_qp(backup, 0, 0, 0, False, self._eps_abs, self._max_iter)
+            self._rescuer = False if backup is None else make_qp(backup, self._eps_abs, self._max_iter)
         if self._rescuer is False:
             return None
-        z, ok, _ = self._rescuer.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub)
+        z, ok, _ = self._rescuer.solve(H, g, A_eq, b_eq, hard.C, hard.l, hard.u, hard.lb, hard.ub, start)
         if not ok or not math.isfinite(float(z @ z)):
             return None
-        return z, self._rescuer.solver
+        return z, self._rescuer.name
 
     def _note_active_bounds(self, z: np.ndarray, hard: _Hard, targets, notes: list[str], lam: float = 0.0) -> None:
         """Name the bounds the solution sits on (zero slack) when a level's residual exceeds its unbounded one's.
