@@ -98,17 +98,15 @@ def _encoder_stale(state, limits, c, acceleration, current, period):
 
 
 @njit(cache=True)
-def _torque_implausible(state, limits, c, current, tau_int, period):
-    """One more tick without a count: whether the arm motor's torque moved the joint beyond a step (watchdog.py).
+def torque_bound(state, limits, c):
+    """(|∬(Kt·I − τint)|, its bound) over arm encoder channel ``c``'s current hold [N·m·s²] (watchdog.py).
 
     A held motor passes its torque Kt·I to the link through the spring; what the rigid model τint and a bounded
     unmodelled load do not carry accelerates motor and link together, so over the hold
     |∬(Kt·I − τint)| ≤ (J_m + M_jj)·(m·r + (|v̂₀| + δv)·T) + ΔT·(2/ω² + T/ω) + L·T²/2.
     """
     s, p = c * FIELDS, LIMITS_HEADER + c * LIMIT_FIELDS
-    elapsed = state[s + ELAPSED]  # already advanced by _encoder_stale this tick
-    state[s + IMPULSE] += (limits[p + TORQUE_CONSTANT] * current - tau_int) * period
-    state[s + MOMENT] += state[s + IMPULSE] * period
+    elapsed = state[s + ELAPSED]
     allowed = (
         limits[p + JOINT_INERTIA]
         * (
@@ -119,7 +117,20 @@ def _torque_implausible(state, limits, c, current, tau_int, period):
         + limits[p + RINGING_RATE] * elapsed
         + 0.5 * limits[p + UNMODELLED_LOAD] * elapsed * elapsed
     )
-    return abs(state[s + MOMENT]) > allowed
+    return abs(state[s + MOMENT]), allowed
+
+
+@njit(cache=True)
+def _torque_implausible(state, limits, c, current, tau_int, period):
+    """One more tick without a count: whether the arm motor's torque moved the joint beyond a step (``torque_bound``).
+
+    Runs after :func:`_encoder_stale`, which advanced the hold's time this tick.
+    """
+    s, p = c * FIELDS, LIMITS_HEADER + c * LIMIT_FIELDS
+    state[s + IMPULSE] += (limits[p + TORQUE_CONSTANT] * current - tau_int) * period
+    state[s + MOMENT] += state[s + IMPULSE] * period
+    statistic, allowed = torque_bound(state, limits, c)
+    return statistic > allowed
 
 
 @njit(cache=True)
