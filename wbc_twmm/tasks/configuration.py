@@ -16,6 +16,13 @@ class StaleStateError(RuntimeError):
     """A quantity of an earlier tick was requested after the configuration moved on."""
 
 
+def frame_id(model: pin.Model, name: str, field: str = "frame") -> int:
+    """The id of the frame ``name`` (a link, joint or operational frame); ValueError naming ``field`` if unknown."""
+    if not isinstance(name, str) or not model.existFrame(name):
+        raise ValueError(f"{field}: the model has no frame named {name!r}")
+    return int(model.getFrameId(name))
+
+
 def subtree_com_drift(
     model: pin.Model, data: pin.Data, root_joint_id: int, origin_joint_id: int | None = None
 ) -> Callable[[], np.ndarray]:
@@ -302,9 +309,7 @@ class Configuration:
         """
         fid = self._frame_ids.get(name) if isinstance(name, str) else None
         if fid is None:
-            if not isinstance(name, str) or not self.model.existFrame(name):
-                raise ValueError(f"{field}: the model has no frame named {name!r}")
-            fid = self._frame_ids[name] = int(self.model.getFrameId(name))
+            fid = self._frame_ids[name] = frame_id(self.model, name, field)
         return fid
 
     def frame_placement(self, frame_id: int) -> pin.SE3:

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from .checks import finite_vector, gain_vector
-from .configuration import Configuration
+from .configuration import Configuration, frame_id
 from .joints import JointSubset
 from .tracking import TrackingTask, pd_acceleration
 
@@ -112,7 +112,7 @@ class _FrameTaskBase(TrackingTask):
         movable_joints: JointSubset | Sequence[str] | None,
     ) -> None:
         self.frame = frame
-        self.frame_id = self._frame_id(model, f"{name}.frame", frame)
+        self.frame_id = frame_id(model, frame, f"{name}.frame")
         self._all_rows = rows
         self._rows = _rows_index(rows)
         dim = len(rows)
@@ -128,12 +128,6 @@ class _FrameTaskBase(TrackingTask):
         self.row_weights = _gains(f"{name}.axis_weights", axis_weights, rows, dim)
         if not (self.row_weights > 0.0).all():
             raise ValueError(f"{name}.axis_weights must be positive, got {self.row_weights}")
-
-    @staticmethod
-    def _frame_id(model: pin.Model, field: str, frame: str) -> int:
-        if not isinstance(frame, str) or not model.existFrame(frame):
-            raise ValueError(f"{field}: the model has no frame named {frame!r}")
-        return int(model.getFrameId(frame))
 
     def set_gains(self, kp: Gain, kd: Gain | None = None) -> None:
         """Set Kp [1/s²] and optionally Kd [1/s]: scalars, one value per selected row, or 6-vectors."""
@@ -425,8 +419,8 @@ class RelativeFrameTask(_PoseTaskBase):
         name = name or f"relative:{frame}@{root}"
         rows = _parse_axes(f"{name}.axes", axes, AXES)
         self.root = root
-        self.root_id = self._frame_id(model, f"{name}.root", root)
-        if self.root_id == self._frame_id(model, f"{name}.frame", frame):
+        self.root_id = frame_id(model, root, f"{name}.root")
+        if self.root_id == frame_id(model, frame, f"{name}.frame"):
             raise ValueError(f"{name}.root: a frame cannot be measured in itself ({frame!r})")
         super().__init__(
             model,
