@@ -156,6 +156,35 @@ def test_a_held_encoder_whose_motor_torque_the_link_does_not_carry_is_stale():
     assert k > 20  # not at once: the ringing allowance and the 20 overdue ticks
 
 
+def test_the_torque_rule_s_inertias_are_the_point_mass_arm_s():
+    """M_jj and the first moment m·|c| the torque rule takes from Pinocchio, against the textbook planar chain.
+
+    The arm is three links with point masses at their tips (Table VII); about joint j the links beyond it sit at
+    p_i = Σ_{k=j..i} l_k·(cos φ_k, sin φ_k) with φ_j = 0 and φ_k the sum of the relative angles after j: M_jj =
+    Σ m_i·|p_i|², m·|c| = |Σ m_i·p_i|. Measured from the kernel's limits: 0.2539, 0.1058, 0.0162 kg·m² and 0.695,
+    0.358, 0.090 kg·m.
+    """
+    from wbc_twmm import _watchdog_kernels as k
+
+    robot = load_robot()
+    p, settings = robot.params, WatchdogSettings()
+    dog = _watchdog()
+    masses, lengths, pose = p.masses[1:], p.lengths[1:], p.nominal_arm_pose
+    for j in range(3):
+        angle, tip, inertia, moment = 0.0, np.zeros(2), 0.0, np.zeros(2)
+        for i in range(j, 3):
+            angle += pose[i] if i > j else 0.0
+            tip = tip + lengths[i] * np.array([np.cos(angle), np.sin(angle)])
+            inertia += masses[i] * tip @ tip
+            moment += masses[i] * tip
+        limits = dog.limits[k.LIMITS_HEADER + (k.ARM_ENCODER + j) * k.LIMIT_FIELDS :]
+        assert limits[k.JOINT_INERTIA] - p.arm[j].rotor_inertia == pytest.approx(inertia, rel=1e-9)
+        load = np.linalg.norm(moment) * settings.axle_acceleration
+        assert limits[k.UNMODELLED_LOAD] == pytest.approx(load, rel=1e-9)
+        omega = np.sqrt(p.arm[j].stiffness / inertia)
+        assert limits[k.RINGING_RATE] == pytest.approx(settings.uncommanded_torque / omega, rel=1e-9)
+
+
 def test_a_saturated_current_may_repeat_but_not_one_whose_command_moved():
     dog = _watchdog()
     held = (10.0, 10.0, 10.0)  # at the arm's current limit
