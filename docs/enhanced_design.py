@@ -1,7 +1,9 @@
 """The enhanced design (issue #17) against the paper's controller and against the bound: the tables of docs/enhanced.md.
 
-Run: python docs/enhanced_design.py [--skip-runs] [--skip-bound] [--seeds 100 101 102] [--workers 2]
-(about 15 min of CPU with the runs; the certificate and the bound alone take about 2 min)
+Run: python docs/enhanced_design.py [--skip-runs] [--skip-bound] [--skip-certificate] [--output-feedback]
+[--lqg-loop] [--seeds 100 101 102] [--workers 2]
+(about 15 min of CPU with the runs; the certificate and the bound alone take about 2 min; --output-feedback alone
+about 30 s; --lqg-loop about 5 min)
 
 1. Certificate (``wbc_twmm.certificate``) of the paper baseline (rrc=False), the paper with RRC and the enhanced
    design on the nominal, heavier and longer plants: stable or not, the slowest mode, the least-damped modes of
@@ -14,6 +16,14 @@ Run: python docs/enhanced_design.py [--skip-runs] [--skip-bound] [--seeds 100 10
    ``scenarios.metrics`` measures it (the true COG minus each controller's own command), the same against a
    common command (the nominal COG led by the drive profile's acceleration, the same for every controller), the
    reductions against the paper baseline, the final position and the arrival time.
+
+4. ``--output-feedback``: the output-feedback (H2/LQG) bound with the robot's sensors (``wbc_twmm.lqg``) against
+   the full-information bound over the control effort, its sensitivity to the inclinometer's and gyro's noise,
+   the separation formula against the Lyapunov solve, and the second method (the LQG loop run tick by tick on the
+   linear model).
+5. ``--lqg-loop``: LQG loops on top of the enhanced design (``wbc_twmm.lqg.design_plant_loop``): their cost in
+   the linearised loop, the certificate on the three plants, and the first plate (3.0-5.5 s) of the default
+   rough floor on the nonlinear plant against the enhanced design alone.
 
 Figures go to docs/figures/enhanced_*.png.
 """
@@ -45,8 +55,18 @@ from wbc_twmm.bound import (  # noqa: E402
 from wbc_twmm.certificate import UnstableGainsWarning, closed_loop_eigenvalues  # noqa: E402
 from wbc_twmm.controller import WholeBodyController  # noqa: E402
 from wbc_twmm.enhanced import EnhancedController  # noqa: E402
+from wbc_twmm.lqg import (  # noqa: E402
+    EDGE_RATE,
+    design_plant_loop,
+    measurement_model,
+    noise_variances,
+    output_feedback_cost,
+    simulate_linear,
+)
 from wbc_twmm.params import heavier, longer, nominal  # noqa: E402
-from wbc_twmm.scenarios import high_pass, metrics, rough_floor  # noqa: E402
+from wbc_twmm.plant import Plant, SensorParams  # noqa: E402
+from wbc_twmm.scenarios import default_rough_floor, high_pass, metrics, rough_floor  # noqa: E402
+from wbc_twmm.simulation import simulate  # noqa: E402
 from wbc_twmm.terrain import Terrain, flat_floor, random_rough_floor  # noqa: E402
 
 PLANTS = {"nominal": nominal, "heavier": heavier, "longer": longer}
@@ -148,6 +168,114 @@ def bound() -> dict:
     return costs
 
 
+def output_feedback() -> None:
+    print("\n## Output-feedback bound: per edge, RMS relative to the paper baseline's (sqrt of the energies)")
+    plant_robot = sliding(NOMINAL)
+    base = np.sqrt(closed_loop_cost(lambda _: controller("paper baseline"), plant_robot))
+    full_system = edge_system(linearise_plant(plant_robot), plant_robot)
+    model = linearise_plant(plant_robot, wheel_angle=True)
+    system = edge_system(model, plant_robot)
+    Cy = measurement_model(plant_robot, model)
+    wheel = int(np.flatnonzero(model.keep == NOMINAL.joints["wheel"].idx_q)[0])
+    print(
+        "| effort | x: full information | x: LQG (noise's share) | z: full information | z: LQG (noise's share) |"
+        " peak currents / limits | separation formula / Lyapunov |"
+    )
+    for effort in (1e-6, 1e-8, 1e-10, 1e-11):
+        cells, peak, ratio = [], 0.0, []
+        for axis, weights in ((0, (1.0, 0.0)), (1, (0.0, 1.0))):
+            full, _ = optimal_cost(full_system, weights, effort, LIMITS)
+            lqg = output_feedback_cost(system, Cy, noise_variances(), weights, effort, LIMITS, wheel)
+            _, currents = simulate_linear(system, lqg, Cy, noise_variances(), 3000)
+            peak = max(peak, float(np.max(np.abs(currents).max(axis=0) / LIMITS)))
+            ratio.append(lqg.formula / lqg.weighted)
+            cells += [
+                f"{math.sqrt(full[axis]) / base[axis]:.5f}",
+                f"{math.sqrt(lqg.total[axis]) / base[axis]:.5f} ({math.sqrt(lqg.noise[axis]) / base[axis]:.5f})",
+            ]
+        print(f"| {effort:.0e} | {' | '.join(cells)} | {peak:.2f} | {ratio[0]:.4f}, {ratio[1]:.4f} |")
+    print("\nsensitivity (effort 1e-8): inclinometer / gyro noise [rad, rad/s], encoders' resolution")
+    motor, wheel_step = SensorParams().motor_encoder_resolution, SensorParams().wheel_encoder_resolution
+    cases = {
+        "the floors (the simulated sensors are noise-free)": SensorParams(),
+        "1e-4 / 1e-3": SensorParams(body_angle_noise=1e-4, body_rate_noise=1e-3),
+        "1e-3 / 1e-2": SensorParams(body_angle_noise=1e-3, body_rate_noise=1e-2),
+        "1e-3 / 1e-2, encoders 10x coarser": SensorParams(
+            motor_encoder_resolution=10 * motor,
+            wheel_encoder_resolution=10 * wheel_step,
+            body_angle_noise=1e-3,
+            body_rate_noise=1e-2,
+        ),
+    }
+    for label, sensors in cases.items():
+        cells = []
+        for axis, weights in ((0, (1.0, 0.0)), (1, (0.0, 1.0))):
+            lqg = output_feedback_cost(system, Cy, noise_variances(sensors), weights, 1e-8, LIMITS, wheel)
+            cells.append(f"{'xz'[axis]} {math.sqrt(lqg.total[axis]) / base[axis]:.4f}")
+        print(f"| {label} | {' | '.join(cells)} |")
+    print("\nsecond method (effort 1e-8): the LQG loop run tick by tick on the linear model, energies [m²·tick]")
+    for axis, weights in ((0, (1.0, 0.0)), (1, (0.0, 1.0))):
+        lqg = output_feedback_cost(system, Cy, noise_variances(), weights, 1e-8, LIMITS, wheel)
+        quiet, _ = simulate_linear(system, lqg, Cy, 0.0 * noise_variances(), 6000)
+        noisy, _ = simulate_linear(system, lqg, Cy, noise_variances(), 100000, seed=2, edge=False)
+        print(
+            f"| {'xz'[axis]} | edge: Lyapunov {lqg.edge[axis]:.4e}, run {np.sum(quiet[:, axis] ** 2):.4e} |"
+            f" noise per edge: Lyapunov {lqg.noise[axis]:.4e}, run {np.mean(noisy[1000:, axis] ** 2) / EDGE_RATE:.4e} |"
+        )
+
+
+LOOPS = {
+    "filter on the sliding plant, effort 1e-3, velocity noise 1e-2": dict(effort=1e-3, force_noise=1e-2),
+    "filter on the sliding plant, effort 1e-4, velocity noise 1e-2": dict(effort=1e-4, force_noise=1e-2),
+    "with the friction state (0.1 A), effort 1e-4, velocity noise 0.1": dict(
+        effort=1e-4, force_noise=1e-1, friction_noise=1e-1
+    ),
+}
+
+
+def _window(case: tuple[str, str]) -> tuple[float, float, str]:
+    """The first plate (3.0-5.5 s) of the default rough floor: vibration x, z [mm] and the status."""
+    loop, plant = case
+    design = None if loop == "none" else _loop_design(loop)
+    made = Plant(load_robot(PLANTS[plant]()), terrain=default_rough_floor())
+    log = simulate(made, EnhancedController(NOMINAL, drive=DriveProfile(), lqg=design or False), 5.5)
+    a = log.arrays
+    v = high_pass(a["cog"] - a["cog_cmd"], 1000.0)[a["t"] >= 3.0]
+    rms = np.sqrt((v**2).mean(axis=0)) * 1e3
+    return float(rms[0]), float(rms[1]), log.status
+
+
+def _loop_design(name: str):
+    settings = dict(LOOPS[name])
+    effort = settings.pop("effort")
+    return design_plant_loop(lambda _: EnhancedController(NOMINAL), NOMINAL, (0.0, 1.0), effort, **settings)
+
+
+def lqg_loop(workers: int) -> None:
+    print("\n## LQG loops on the enhanced design (z weight only): linearised cost / baseline, certificate, window")
+    plant_robot = sliding(NOMINAL)
+    base = np.sqrt(closed_loop_cost(lambda _: controller("paper baseline"), plant_robot))
+    alone = np.sqrt(closed_loop_cost(lambda _: controller("enhanced"), plant_robot))
+    print(f"| enhanced alone | {alone[0] / base[0]:.3f} / {alone[1] / base[1]:.3f} |")
+    for name in LOOPS:
+        design = _loop_design(name)
+        cost = np.sqrt(closed_loop_cost(lambda _, d=design: EnhancedController(NOMINAL, lqg=d), plant_robot))
+        cells = []
+        for plant, params in PLANTS.items():
+            c = closed_loop_eigenvalues(lambda _, d=design: EnhancedController(NOMINAL, lqg=d), load_robot(params()))
+            s = c.continuous[np.abs(np.abs(c.eigenvalues) - 1.0) > 3e-5]
+            slow = s[np.argmax(s.real)]
+            state = "stable" if c.stable else "UNSTABLE"
+            cells.append(f"{plant}: {state}, slowest {slow.real:.2f} {slow.imag:+.2f}j, arm ζ {arm_mode(c)[1]:.3f}")
+        print(f"| {name} | {cost[0] / base[0]:.3f} / {cost[1] / base[1]:.3f} | {'; '.join(cells)} |")
+    cases = [(loop, plant) for loop in ("none", *LOOPS) for plant in PLANTS]
+    with ProcessPoolExecutor(workers) as pool:
+        windows = dict(zip(cases, pool.map(_window, cases), strict=True))
+    for loop in ("none", *LOOPS):
+        cells = [f"{p}: {windows[loop, p][0]:.4f} / {windows[loop, p][1]:.5f} ({windows[loop, p][2]})" for p in PLANTS]
+        print(f"| window, {loop} | {' | '.join(cells)} |")
+
+
 def _peak_current(system, gain) -> float:
     x, peak = system.x0.copy(), np.zeros(4)
     closed = system.A - system.B @ gain
@@ -221,6 +349,8 @@ def main() -> None:
     parser.add_argument("--skip-runs", action="store_true", help="certificate and bound only")
     parser.add_argument("--skip-bound", action="store_true", help="certificate and runs only")
     parser.add_argument("--skip-certificate", action="store_true", help="no certificate table")
+    parser.add_argument("--output-feedback", action="store_true", help="the output-feedback bound's tables")
+    parser.add_argument("--lqg-loop", action="store_true", help="the LQG loops on the enhanced design")
     parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102], help="held-out random floors")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
@@ -229,6 +359,10 @@ def main() -> None:
         certificates()
     if not args.skip_bound:
         bound()
+    if args.output_feedback:
+        output_feedback()
+    if args.lqg_loop:
+        lqg_loop(args.workers)
     if not args.skip_runs:
         runs(args.seeds, args.workers)
 

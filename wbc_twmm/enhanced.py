@@ -74,8 +74,9 @@ LQG_WEIGHTS = (0.0, 1.0)
 """Weights (w_x, w_z) of the filtered COG error in the LQG loop's cost (:func:`enhanced_loop`): z only."""
 
 LQG_EFFORT = 1.0e-3
-"""Effort weight of the LQG loop's added arm currents, R = effort·diag(1/I_max²) (:func:`enhanced_loop`): the
-least of those tried that the certificate calls stable on all three plants (``docs/enhanced.md``)."""
+"""Effort weight of the LQG loop's added arm currents, R = effort·diag(1/I_max²) (:func:`enhanced_loop`): with a
+filter on the sliding plant alone the least of those tried that the certificate calls stable on all three plants
+(``docs/enhanced.md``)."""
 
 LQG_FORCE_NOISE = 1.0e-2
 """Velocity noise [rad/s per tick] the LQG loop's filter assumes besides the edges (:func:`enhanced_loop`)."""
@@ -130,8 +131,8 @@ class EnhancedController:
         deflection_rate_cutoff: cutoff of the deflection's pseudo-derivative with ``link_side`` [rad/s].
         cog_joints: ``"body+arm"`` (eq 31's stack over θ0..θ3) or ``"arm"``.
         lqg: the output-feedback loop on top: ``True``: :func:`enhanced_loop` for these gains, ``False`` (default)
-            none, or a :class:`~wbc_twmm.lqg.PlantLoopDesign` (``docs/enhanced.md``: measured, lowers z by
-            2% only at the gains the certificate allows).
+            none, or a :class:`~wbc_twmm.lqg.PlantLoopDesign` (``docs/enhanced.md``: measured; on the real
+            plant it changes z by −2% to +8%, though the linearised loop predicts −6% to −20%).
 
     Raises:
         ValueError: an unknown method or ``cog_joints``, bad gains, or gains with the body-angle estimator

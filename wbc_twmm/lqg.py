@@ -253,8 +253,8 @@ class PlantLoopDesign:
     controller's states read as they are.
 
     Attributes:
-        A, B, C, L: the plant with the edge's shaping state (x_p, y), its current input, the sensors, the
-            Kalman gain.
+        A, B, C, L: the plant with the edge's shaping state (x_p, y) and, if modelled, the friction's equivalent
+            wheel current; its current input, the sensors, the Kalman gain.
         K: the LQ gain on the closed loop's state [plant (kept), controller, shaping, filters].
         plant_rows: where x_p's entries sit in the closed loop's state; latched_rows: the latched currents'.
         n_controller: size of the inner controller's state (it follows the plant's in the closed loop's).
@@ -287,6 +287,7 @@ def design_plant_loop(
     effort: float,
     inputs: tuple[int, ...] = (0, 1, 2),
     force_noise: float = 0.0,
+    friction_noise: float = 0.0,
 ) -> PlantLoopDesign:
     """The LQ gain on the closed loop with ``make_controller``'s controller, on a Kalman filter of the plant alone.
 
@@ -295,6 +296,10 @@ def design_plant_loop(
     shaping state, the sensors of :func:`measurement_model` with their noise (:func:`noise_variances`), the edges
     as process noise, and ``force_noise`` [rad/s per tick]: white noise the filter assumes on every link and
     motor velocity besides the edges (a filter that trusts the model alone reads any mismatch as an edge).
+    ``friction_noise`` [A per tick] > 0: the filter also estimates the passive joint's friction torque, as an
+    equivalent wheel current (it acts between wheel and body as the wheel motor does), a random walk driven by
+    white noise of this standard deviation: at rest it is a 20 N·m·s/rad damper, while driving a constant torque
+    (:func:`wbc_twmm.bound.sliding`), and a filter with either model alone reads the other as motion.
     """
     from .bound import closed_loop_system, edge_system, high_pass_filter, linearise_plant, optimal_cost, sliding  # noqa: PLC0415
 
@@ -314,6 +319,11 @@ def design_plant_loop(
     W = EDGE_RATE * np.outer(edge.x0[:n], edge.x0[:n])
     n_state = model.keep.size
     W[range(n_state // 2, n_state), range(n_state // 2, n_state)] += force_noise**2  # the velocities
+    if friction_noise > 0.0:
+        A = np.block([[A, B[:, 3:4]], [np.zeros((1, n)), np.ones((1, 1))]])
+        B = np.vstack([B, np.zeros((1, B.shape[1]))])
+        C = np.hstack([C, np.zeros((C.shape[0], 1))])
+        W = np.block([[W, np.zeros((n, 1))], [np.zeros((1, n)), np.full((1, 1), friction_noise**2)]])
     V = np.diag(noise_variances())
     _, L = kalman_gain(A, C, W, V)
     n_plant = loop.n_plant
@@ -361,10 +371,11 @@ class PlantLqgLoop:
         self._posterior = self._prior + d.L @ (readings - d.readings - d.C @ self._prior)
         x = np.zeros(d.K.shape[1])
         n_kept = d.equilibrium.size
-        x[d.plant_rows] = self._posterior[:-1]
+        n_state = d.cog.shape[1]
+        x[d.plant_rows] = self._posterior[:n_state]
         x[d.latched_rows] = latched - d.currents
         x[n_kept - d.n_controller : n_kept] = controller_state - d.equilibrium[n_kept - d.n_controller :]
-        x[n_kept] = self._posterior[-1]
+        x[n_kept] = self._posterior[n_state]
         x[n_kept + 1 :] = self._filters.ravel()
         return -d.K @ x
 
@@ -372,7 +383,7 @@ class PlantLqgLoop:
         """The time update with the currents applied this period (arm 1-3, wheel) [A]."""
         d = self.design
         fa, fb = d.filter
-        cog = d.cog @ self._posterior[:-1]
+        cog = d.cog @ self._posterior[: d.cog.shape[1]]
         self._filters = self._filters @ fa.T + np.outer(cog, fb)
         self._prior = d.A @ self._posterior + d.B @ (total - d.currents)
 
