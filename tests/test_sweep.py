@@ -76,6 +76,8 @@ def test_the_same_table_serially_and_on_a_process_pool(serial_table, tmp_path):
 
 
 def test_a_killed_pool_worker_is_replaced_and_every_case_is_done_once(serial_table, tmp_path):
+    # One worker: its death breaks the pool with both in-flight cases on it (the window is 2 x workers), and the
+    # replacement pool is the one that finishes; each spawned worker costs an import of the library (~3 s of CPU).
     killed = []
 
     def kill_one(key, row):
@@ -84,7 +86,7 @@ def test_a_killed_pool_worker_is_replaced_and_every_case_is_done_once(serial_tab
             os.kill(victim.pid, signal.SIGKILL)
             killed.append(victim.pid)
 
-    result = run_sweep(study_from_dict(TINY), None, tmp_path / "k.sqlite", workers=2, progress=False, on_row=kill_one)
+    result = run_sweep(study_from_dict(TINY), None, tmp_path / "k.sqlite", workers=1, progress=False, on_row=kill_one)
     assert killed
     assert _table(result) == serial_table
     assert sorted(result.computed) == sorted(serial_table)  # each case stored once
@@ -99,13 +101,17 @@ def test_the_same_table_on_dask_with_a_worker_killed(serial_table, tmp_path):
     with cluster, distributed.Client(cluster) as client:
         plain = run_sweep(study_from_dict(TINY), client.get_executor(), tmp_path / "d.sqlite", progress=False)
         assert _table(plain) == serial_table
-        pids = list(client.run(os.getpid).values())
+        address, pid = next(iter(client.run(os.getpid).items()))
+        # The victim's nanny is told not to start a new worker (a new process would import the library again, about
+        # 3 s of CPU, and the cluster's shutdown waits for it): the other worker finishes the sweep.
+        (nanny,) = [n for n in cluster.workers.values() if n.worker_address == address]
+        nanny.close_gracefully()
         killed = []
 
         def kill_one(key, row):
             if not killed:
-                os.kill(pids[0], signal.SIGKILL)
-                killed.append(pids[0])
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
 
         result = run_sweep(
             study_from_dict(TINY), client.get_executor(), tmp_path / "dk.sqlite", progress=False, on_row=kill_one
