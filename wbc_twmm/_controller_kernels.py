@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 
-from numba import float64, int64, njit, void
+from numba import float64, int64, njit, types, void
 
 from ._observer_kernels import (
     WHEEL_PARAMS,
@@ -259,8 +259,10 @@ def block(name: str) -> slice:
 
 
 # Each kernel is compiled once, eagerly, for the argument types WholeBodyController passes (flat C arrays, float
-# scalars); ``drift`` is any 1-D float array (the null-space method passes a strided view): one specialisation each.
+# scalars); ``nle`` and ``drift``, read only here, may be any 1-D float array (the null-space method passes a strided
+# view): one specialisation each.
 _VEC, _MAT, _INDEX = float64[::1], float64[:, ::1], int64[::1]
+_ANY = types.Array(float64, 1, "A", readonly=True)
 
 
 @njit(int64(float64, _VEC, float64, float64, float64, _VEC, float64, _VEC, _INDEX, _VEC, _VEC, _VEC, _VEC), cache=True)
@@ -323,7 +325,7 @@ def front(t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_curr
     return 0
 
 
-@njit(void(_VEC, _VEC, _INDEX, _VEC), cache=True)
+@njit(void(_ANY, _VEC, _INDEX, _VEC), cache=True)
 def links(nle, B, ix, q):
     """Step 2: τint [N·m] and the links' angles θm − τint/K in q (their static deflection).
 
@@ -368,7 +370,7 @@ def tail(B):
     B[EXPECTED + 11] = B[OUT + 3]
 
 
-@njit(int64(_VEC, _VEC, _MAT, _MAT, float64[:], _VEC, _INDEX, _VEC, _VEC), cache=True)
+@njit(int64(_VEC, _VEC, _MAT, _MAT, _ANY, _VEC, _INDEX, _VEC, _VEC), cache=True)
 def back(com, origin, jac_com, jac_origin, drift, B, ix, q, v):
     """Step 3: COG task, observers, RRC reference and the stack's solve, then :func:`tail` (see the module doc).
 

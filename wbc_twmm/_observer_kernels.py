@@ -104,7 +104,7 @@ def drive_sample(distance, duration, start, t):
     return d * shape, d * rate, d * acceleration, d * jerk
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # only kernels call it: typed in them, not compiled alone
 def drive_error(params, wheel_angle, wheel_rate, x_cmd, v_cmd):
     """(x − x_cmd [m], ẋ − ẋ_cmd [m/s]) with x = radius·θw."""
     radius = params[RADIUS]

@@ -7,6 +7,9 @@ semi-implicit Euler update).
 The physics is documented in :mod:`wbc_twmm.plant` and :mod:`wbc_twmm.terrain`; this module is its only
 implementation.
 
+The helpers that only other kernels call are inlined into them (``inline="always"``: numba types their code in
+the caller, no compilation of their own: ≈ 0.8 s less on first use, the same machine code speed).
+
 Every array the step needs lives in one float64 buffer, so that a kernel call passes one array (numba's call
 overhead grows with the number of arguments); the plant's ``q``, ``v`` and motor states are views of it. Layout,
 with n = nv + 3 and k plates (``layout`` gives the offsets):
@@ -99,7 +102,7 @@ def layout(nv: int, plates: int) -> tuple[int, int, int, int, int, int]:
     return state, params, index, work, plate, plate + 3 * plates
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _views(buffer: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The buffer's state, params, index, work and plates (flat triples)."""
     nv, plates = int(buffer[0]), int(buffer[1])
@@ -132,7 +135,7 @@ def _first_start_above(plates: np.ndarray, x: float, strict: bool) -> int:
     return low
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _put(out: np.ndarray, at: int, x: float, z: float, nx: float, nz: float, depth: float) -> None:
     out[at], out[at + 1], out[at + 2], out[at + 3], out[at + 4] = x, z, nx, nz, depth
 
@@ -183,7 +186,7 @@ def terrain_features(plates: np.ndarray, cx: float, cz: float, radius: float, ou
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _bounded_friction(scale: float, rate: float, rate_scale: float, bound: float) -> float:
     """Regularised Coulomb friction −scale·tanh(rate/rate_scale), its magnitude capped at bound·|rate|.
 
@@ -197,7 +200,7 @@ def _bounded_friction(scale: float, rate: float, rate_scale: float, bound: float
     return force
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _contact(
     state: np.ndarray,
     params: np.ndarray,
@@ -259,7 +262,7 @@ def _contact(
     work[summary + 3] = depth_max
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _spring_torque(params: np.ndarray, joint: int, stretch: float, stretch_rate: float) -> float:
     """τs = K·(θm − q) + c·(θ̇m − q̇) of arm joint ``joint`` (0-2) [N·m], from the stretch and its rate."""
     return params[P_ARM_STIFFNESS + joint] * stretch + params[P_ARM_DAMPING + joint] * stretch_rate
@@ -330,7 +333,7 @@ def physics(
     _contact(state, params, index, plates, work, wheel_force, h)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _quantise(value: float, resolution: float) -> float:
     """The encoder reading of ``value``: the nearest step of ``resolution`` (0: unquantised; ties to even)."""
     return value if resolution == 0.0 else np.rint(value / resolution) * resolution
