@@ -229,3 +229,14 @@ def test_output_feedback_cost_matches_a_tick_by_tick_run_of_the_lqg_loop(sensed)
     assert (z**2).sum(axis=0) == pytest.approx(lqg.edge, rel=0.02)
     z, _ = simulate_linear(system, lqg, Cy, variances, 30000, seed=2, edge=False)
     assert (z[1000:] ** 2).mean(axis=0) / EDGE_RATE == pytest.approx(lqg.noise, rel=0.25)
+
+
+def test_the_lqg_loop_on_the_enhanced_design_is_stable_at_rest_and_adds_its_state():
+    """docs/enhanced.md: the LQG loop (gain on the closed loop, filter on the sliding plant alone) at its tuning is
+    stable in the certificate (at rest: the passive joint's friction a damper the filter does not model)."""
+    controller = EnhancedController(NOMINAL, lqg=True)
+    assert controller.state_vector().size > EnhancedController(NOMINAL).state_vector().size
+    certificate = closed_loop_eigenvalues(lambda _: EnhancedController(NOMINAL, lqg=True), NOMINAL)
+    assert certificate.stable and certificate.equilibrium_residual < 1e-6
+    s = certificate.continuous[np.abs(np.abs(certificate.eigenvalues) - 1.0) > 3e-5]
+    assert np.max(s.real) < -0.1  # measured −0.35 ± 1.08j s⁻¹
