@@ -568,9 +568,9 @@ class TaskStack:
             eps = self.threshold * max(1.0, math.sqrt(float(b @ b)) / (self.threshold * self.max_step))
             solved = kernel(A, b, w_inv, phi, mode > 0, mode == 2, eps * eps, x)
         else:
-            if not A.flags.c_contiguous:
-                A = np.ascontiguousarray(A)  # one compiled signature
             ref = ref_task.acceleration if mode else w_inv[:0]
+            if not (A.flags.c_contiguous and b.flags.c_contiguous and ref.flags.c_contiguous):
+                A, b, ref = np.ascontiguousarray(A), np.ascontiguousarray(b), np.ascontiguousarray(ref)  # one signature
             solved = kernel(A, b, w_inv, sel, self.levels[-1].scale, ref, mode, self.threshold, self.max_step, x)
         if not solved:
             return None
