@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -65,10 +66,15 @@ def test_no_false_alarm_standing_still_for_a_minute_with_quantised_encoders():
     assert np.mean(np.diff(np.round(motors / SensorParams().motor_encoder_resolution), axis=0) == 0) > 0.5
 
 
+@functools.cache
+def _resting_measurement():
+    """A plant's first measurement (built once: a Plant costs milliseconds, the unit tests check thousands)."""
+    return Plant(load_robot()).measure()
+
+
 def _measurement(t: float, currents=(0.5, 0.5, 0.5), wheel_current: float = 1.0, gyro: float | None = None):
-    plant_m = Plant(load_robot()).measure()
     return dataclasses.replace(
-        plant_m,
+        _resting_measurement(),
         t=t,
         arm_currents=np.array(currents, dtype=float),
         wheel_current=wheel_current,
