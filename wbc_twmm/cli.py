@@ -563,6 +563,13 @@ def _output_set(out: Path, kind: str, names: set[str], manifest: bool = True) ->
         raise UsageError(f"argument --out: {err}") from None
 
 
+def _commit(outputs: Any, noun: str = "files") -> None:
+    """Commit the output set (unless a signal came), then print ``wrote N NOUN to DIR/: NAME, ...``."""
+    _check_interrupted()
+    written = outputs.commit()
+    print(f"wrote {len(written)} {noun} to {outputs.out}/: " + ", ".join(p.name for p in written), flush=True)
+
+
 def _write_summary(folder: Path, summary: dict) -> Path:
     import json
 
@@ -662,9 +669,7 @@ def run_rough_floor(args: argparse.Namespace) -> int:
             rough_floor_figures(logs, folder)
             replayed = logs.get("with RRC") or next(iter(logs.values()))
             save_log_replay(replayed, folder / "replay.html", terrain)
-            _check_interrupted()
-            written = outputs.commit()
-            print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written), flush=True)
+            _commit(outputs)
             if viewer is not None and viewer.is_open and sys.stdin.isatty():
                 _wait_for_enter(f"runs done; the live viewer stays at {viewer.url} until you press Enter ")
         finally:
@@ -705,9 +710,7 @@ def run_paper_sim(args: argparse.Namespace) -> int:
         }
         _write_summary(outputs.path, summary)
         parameter_variation_figures(logs, outputs.path)
-        _check_interrupted()
-        written = outputs.commit()
-    print(f"wrote {len(written)} files to {outputs.out}/: " + ", ".join(p.name for p in written))
+        _commit(outputs)
     return 0
 
 
@@ -815,9 +818,7 @@ def plot_command(args: argparse.Namespace) -> int:
             label = str(log.metadata.get("label") or path.stem)
             logs[label if label not in logs else f"{label} ({path.stem})"] = log
         rough_floor_figures(logs, outputs.path)
-        _check_interrupted()
-        written = outputs.commit()
-    print(f"wrote {len(written)} figures to {outputs.out}/: " + ", ".join(p.name for p in written))
+        _commit(outputs, "figures")
     return 0
 
 
