@@ -13,9 +13,10 @@ run on a shared machine, affects both alike; each ratio is the median of the per
    compiled kernels and the glue.
 2. **one 1 ms control period of the closed loop** (``simulate``: the measurement, the controller, 10 plant steps,
    the log row), per method: a short rough-floor run per round, wall time per control tick.
-3. **numba compile and load**: a first process with an empty ``NUMBA_CACHE_DIR`` builds and ticks a controller of
-   every method, a stack and the observers (compiling every kernel), a second process does the same from that
-   cache; both print the seconds of the imports and of the first ticks.
+3. **numba compile and load**: a first process with an empty ``NUMBA_CACHE_DIR`` steps a plant, ticks a controller
+   of every method, solves a stack and steps the observers (compiling every kernel: the target of ≤ 20 s in all),
+   a second process does the same from that cache; both print the wall and CPU seconds of the imports and of the
+   first use. ``--per-kernel`` adds each kernel's own compile time (CPU s, from numba's compile events).
 
 Equivalence check across versions (e.g. before and after an optimisation of the controller):
 
@@ -27,13 +28,15 @@ Equivalence check across versions (e.g. before and after an optimisation of the 
   the number of ticks whose stack status differs. Closed loops are never compared with each other (the quantised
   sensors amplify rounding differences); only the same measurements are fed to both versions.
 
-Run: ``python bench/controller_tick.py [--duration 12] [--rounds 7] [--no-compile-times] [--save FILE | --check FILE]``.
+Run: ``python bench/controller_tick.py [--duration 12] [--rounds 7] [--no-compile-times | --compile-times-only]
+[--per-kernel] [--save FILE | --check FILE]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import statistics
 import subprocess
@@ -179,8 +182,26 @@ def period_us(method: str, duration: float, aba: _Aba) -> tuple:
 
 
 _FIRST_TICKS = """
-import time
-t0 = time.perf_counter()
+import collections, json, sys, time
+clocks = (time.perf_counter, time.process_time)
+t0 = [c() for c in clocks]
+costs, stack = collections.defaultdict(float), []
+if "--per-kernel" in sys.argv:  # CPU seconds of each dispatcher's compilation, less the kernels it compiles inside
+    import numba.core.event as event
+
+    class Costs(event.Listener):
+        def on_start(self, e):
+            f = e.data["dispatcher"].py_func
+            stack.append([f"{f.__module__}.{f.__name__}", time.process_time(), 0.0])
+
+        def on_end(self, e):
+            name, start, inner = stack.pop()
+            spent = time.process_time() - start
+            costs[name] += spent - inner
+            if stack:
+                stack[-1][2] += spent
+
+    event.register("numba:compile", Costs())
 import numpy as np
 from wbc_twmm import load_robot
 from wbc_twmm.balance import DriveProfile
@@ -189,9 +210,10 @@ from wbc_twmm.observers import BodyAngleEstimator, DisturbanceObserver, PseudoDi
 from wbc_twmm.plant import Command, Plant
 from wbc_twmm.stack import TaskStack
 from wbc_twmm.tasks import CoMTask, Configuration, ResonanceRatioTask
+from wbc_twmm.terrain import rough_floor
 robot = load_robot()
-plant = Plant(robot)
-t1 = time.perf_counter()
+t1 = [c() for c in clocks]
+plant = Plant(robot, terrain=rough_floor())
 for method in METHODS:
     WholeBodyController(robot, method=method, drive=DriveProfile()).update(plant.measure())
 model = robot.model
@@ -208,25 +230,48 @@ ReactionTorqueObserver(1.0, 1.0).update(1.0, 1.0, 0.0)
 BodyAngleEstimator(1.0).update(0.0, 0.0)
 DriveProfile().sample(2.0)
 plant.step(Command.zero())
-print(t1 - t0, time.perf_counter() - t1)
+plant.advance(None, 2)
+plant.truth()
+plant.terrain.contacts(0.6, 0.2, 0.2)
+t2 = [c() for c in clocks]
+print(json.dumps({"times": [b[k] - a[k] for a, b in ((t0, t1), (t1, t2)) for k in range(2)], "costs": costs}))
 """
 
 
-def compile_times() -> None:
-    """Print the kernels' compile time (first process) and load time (second process), fresh numba cache."""
+def compile_times(per_kernel: bool = False) -> None:
+    """Print the kernels' compile time (first process) and load time (second process), fresh numba cache.
+
+    The first use of every kernel: a plant on the rough floor (step, advance, truth, terrain contacts), the first
+    tick of a controller of every method, a stack, the observers. Wall and CPU seconds (on a shared machine the
+    wall time also counts other processes' load). ``per_kernel``: also the CPU seconds of each kernel's
+    compilation (the kernels it compiles inside excluded), largest first.
+    """
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        seconds = []
+        runs = []
         for _ in range(2):
-            out = subprocess.run([sys.executable, "-c", _FIRST_TICKS], env=env, capture_output=True, text=True)
+            flags = ["--per-kernel"] if per_kernel and not runs else []
+            out = subprocess.run([sys.executable, "-c", _FIRST_TICKS, *flags], env=env, capture_output=True, text=True)
             if out.returncode != 0:
                 raise RuntimeError(out.stderr)
-            seconds.append([float(x) for x in out.stdout.split()])
+            runs.append(json.loads(out.stdout.splitlines()[-1]))
+    (wall_a, cpu_a, wall_b, cpu_b), (wall_c, cpu_c, wall_d, cpu_d) = runs[0]["times"], runs[1]["times"]
+    first, second = (wall_a + wall_b, cpu_a + cpu_b), (wall_c + wall_d, cpu_c + cpu_d)
     print(
-        f"first ticks of every controller method, the stack, the observers and a plant step in a new process:\n"
-        f"  {seconds[0][1]:.2f} s compiling the kernels (empty cache), {seconds[1][1]:.2f} s loading them (second "
-        f"process); the imports (numba's included) and the model {seconds[1][0]:.2f} s"
+        "first use of every kernel (a plant step and advance, the first tick of every controller method, a stack, the\n"
+        "observers) in a new process, imports and model included (kernels with a signature compile on import):\n"
+        f"  empty numba cache {first[0]:.2f} s ({first[1]:.2f} s CPU), cache filled {second[0]:.2f} s "
+        f"({second[1]:.2f} s CPU; the imports and the model {wall_c:.2f} s, loading the kernels and the first use "
+        f"{wall_d:.2f} s)\n"
+        f"  compilation: {first[0] - second[0]:.2f} s ({first[1] - second[1]:.2f} s CPU); "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
     )
+    if per_kernel:
+        costs = sorted(runs[0]["costs"].items(), key=lambda item: -item[1])
+        print(f"per kernel, CPU s of its own compilation (sum {sum(c for _, c in costs):.2f} s):")
+        for name, cost in costs:
+            if cost >= 0.05:
+                print(f"  {cost:6.2f}  {name}")
 
 
 _CASES = {
@@ -315,6 +360,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds per figure")
     parser.add_argument("--period-duration", type=float, default=2.0, help="closed-loop run per round [s]")
     parser.add_argument("--no-compile-times", action="store_true", help="skip the compile/load measurement")
+    parser.add_argument("--compile-times-only", action="store_true", help="only the compile/load measurement")
+    parser.add_argument("--per-kernel", action="store_true", help="with the compile times: each kernel's share")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--save", metavar="FILE", help="store closed-loop runs of the current code for --check")
     group.add_argument("--check", metavar="FILE", help="compare the current code with a --save file")
@@ -324,6 +371,9 @@ def main() -> None:
         return
     if args.check:
         check_reference(args.check)
+        return
+    if args.compile_times_only:
+        compile_times(args.per_kernel)
         return
     aba = _Aba()
     aba.us()
@@ -361,7 +411,7 @@ def main() -> None:
         print(f"{method:<10}{a:>8.2f}{us:>11.1f}{ratio:>11.1f}x{25:>7}x{1000.0 / us:>10.1f}x  {loop_status}")
     if not args.no_compile_times:
         print()
-        compile_times()
+        compile_times(args.per_kernel)
 
 
 if __name__ == "__main__":

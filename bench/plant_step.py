@@ -15,7 +15,7 @@ terrain search over every plate (no bisection), the friction bound and semi-impl
 prints the largest differences of the next state and of the contact force over a run that crosses every plate,
 for the default tyre and a stiff (6e6 N/m) one.
 
-Run: ``python bench/plant_step.py [--rounds 300] [--check] [--no-compile-times]``.
+Run: ``python bench/plant_step.py [--rounds 300] [--check] [--no-compile-times | --compile-times-only]``.
 """
 
 from __future__ import annotations
@@ -129,7 +129,8 @@ print(*(b[k] - a[k] for a, b in ((t0, t1), (t1, t2), (t2, t3)) for k in range(2)
 def compile_times() -> None:
     """Print the kernels' compile time (first process) and load time (second process), fresh numba cache.
 
-    Wall and CPU seconds: on a shared machine the wall time also counts other processes' load.
+    The compilation is the first process's time (imports to the first steps) less the second's. Wall and CPU
+    seconds: on a shared machine the wall time also counts other processes' load.
     """
     with tempfile.TemporaryDirectory() as cache:
         script = os.path.join(cache, "first_step.py")  # a file, so that its own function can be cached too
@@ -141,13 +142,17 @@ def compile_times() -> None:
             out = subprocess.run([sys.executable, script], env=env, capture_output=True, text=True)
             if out.returncode != 0:
                 raise RuntimeError(out.stderr)
-            wall_cpu = [float(x) for x in out.stdout.split()]
-            runs.append([f"{wall_cpu[i]:.2f} s ({wall_cpu[i + 1]:.2f} s CPU)" for i in (0, 2, 4)])
-    (_, init_1, kernels_1), (imports, init_2, kernels_2) = runs
-    print(f"plant kernels in a new process, empty numba cache: compiled in {kernels_1}")
+            runs.append([float(x) for x in out.stdout.split()])
+    (wall_1, wall_2), (cpu_1, cpu_2) = ([sum(run[k::2]) for run in runs] for k in (0, 1))  # whole process, each
+    imports, setup, kernels = (f"{runs[1][i]:.2f} s ({runs[1][i + 1]:.2f} s CPU)" for i in (0, 2, 4))
     print(
-        f"second process: loaded from the cache in {kernels_2}, after numba's own first-use set-up {init_2} "
-        f"(once per process, shared by every kernel) and the imports with the model {imports}"
+        f"plant kernels in a new process, imports included (the terrain search compiles on import): empty numba cache "
+        f"{wall_1:.2f} s ({cpu_1:.2f} s CPU), cache filled {wall_2:.2f} s ({cpu_2:.2f} s CPU)"
+    )
+    print(
+        f"  compilation: {wall_1 - wall_2:.2f} s ({cpu_1 - cpu_2:.2f} s CPU); second process: the imports with the "
+        f"model {imports}, numba's own first-use set-up {setup} (once per process, shared by every kernel), loading "
+        f"the kernels and the first steps {kernels}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
     )
 
 
@@ -280,9 +285,13 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=300, help="timed rounds (a block of aba, step, advance each)")
     parser.add_argument("--check", action="store_true", help="compare with the reference step instead of timing")
     parser.add_argument("--no-compile-times", action="store_true", help="skip the compile/load measurement")
+    parser.add_argument("--compile-times-only", action="store_true", help="only the compile/load measurement")
     args = parser.parse_args()
     if args.check:
         check()
+        return
+    if args.compile_times_only:
+        compile_times()
         return
     timing(args.rounds)
     if not args.no_compile_times:
