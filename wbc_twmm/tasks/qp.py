@@ -272,8 +272,6 @@ class Backend(abc.ABC):
     """
 
     name: str
-    widen_on_failure = True
-    """Solve again with the rows widened by 1e-10 when the core fails (active-set solvers at degenerate vertices)."""
 
     def __init__(self, eps_abs: float, max_iter: int) -> None:
         self.eps_abs = eps_abs
@@ -318,18 +316,25 @@ class Backend(abc.ABC):
                 x = red.x0 + red.Z @ y
                 self._last = x
                 return x, True, f"{self.name}: the warm start's face, certified by its KKT conditions"
-            y, ok, name = self._core(red, guess)
-            if not ok and self.widen_on_failure:  # an active-set solver at a degenerate vertex (y pinned on faces)
-                slab = _SLAB * (1.0 + np.abs(red.lo)), _SLAB * (1.0 + np.abs(red.hi))
-                y, ok, name = self._core(replace(red, lo=red.lo - slab[0], hi=red.hi + slab[1]), guess)
-                name += " (bounds widened by 1e-10)"
-            if ok and not np.all(np.isfinite(y)):
-                ok, name = False, f"{name} with a non-finite solution"
-            if not ok:
-                return red.x0, False, name
-            y = polish(red, y, active_tol)[0]
-            if red.violation(y) > max(_FEASIBLE, 10.0 * self.eps_abs):
-                return red.x0 + red.Z @ y, False, f"{name} but {red.violation(y):.3g} outside a bound"
+            # The core sees the objective scaled to a unit largest curvature, so that its absolute tolerance is
+            # relative (solo12's COM level has curvatures ≤ 3e-3: proxqp ran 92 000 iterations at 1e-10 unscaled).
+            factor = 1.0 / max(float(np.abs(np.diag(red.P)).max()), 1e-300)
+            scaled = replace(red, P=red.P * factor, q=red.q * factor)
+            first = None
+            for attempt in self._attempts(scaled, guess):
+                y, ok, name = attempt
+                first = first or name
+                if not np.all(np.isfinite(y)):
+                    continue
+                # a KKT certificate holds whoever found the point: a failed core's iterate is polished too
+                y_polished, certified = polish(red, y, active_tol)
+                if certified:
+                    y, ok = y_polished, True
+                    break
+                if ok and red.violation(y) <= max(_FEASIBLE, 10.0 * self.eps_abs):
+                    break
+            else:
+                return red.x0, False, first
         x = red.x0 + red.Z @ y
         self._last = x
         return x, ok, name
@@ -338,16 +343,28 @@ class Backend(abc.ABC):
     def _core(self, red: Reduced, guess: np.ndarray) -> tuple[np.ndarray, bool, str]:
         """(y, solved, status name) of the reduced problem, started from ``guess`` where the solver can."""
 
+    def _attempts(self, red: Reduced, guess: np.ndarray):
+        """The core's tries, in order, until one is certified.
+
+        As given, then with the rows widened by 1e-10 (an active-set solver at a degenerate vertex, where the level
+        above pins y onto many faces).
+        """
+        yield self._core(red, guess)
+        slab = _SLAB * (1.0 + np.abs(red.lo)), _SLAB * (1.0 + np.abs(red.hi))
+        y, ok, name = self._core(replace(red, lo=red.lo - slab[0], hi=red.hi + slab[1]), guess)
+        yield y, ok, name + " (bounds widened by 1e-10)"
+
 
 class WarmQP(Backend):
     """proxsuite dense QPs of the reduced problem, one per (variables, rows) size, kept alive and warm-started.
 
     Each tick starts from the last solution mapped into the new reduced coordinates (y = Zᵀ·(x_last − x₀)). The
     warm start is requested before ``init()``: proxsuite 0.8.0 crashes when it is set between ``init()`` and the
-    first ``solve()``. proxsuite's Ruiz equilibration is tried second: the reduced rows are unit rows and the
-    Hessian is scaled by the stack already, and on solo12's degenerate posture level it turned 23 iterations
-    (0.3 ms) into 22 381 (2.9 s, then the iteration limit); without it proxqp called talos's COM level primal
-    infeasible. The infeasibility certificates' thresholds are 1e-9 instead of 1e-4: at 1e-4 they misfire on the
+    first ``solve()``. A level is tried with proxsuite's Ruiz equilibration, then without it (with the scaled
+    objective: solo12's COM level took 1 035 iterations with it and reached the iteration limit without; solo12's
+    degenerate posture level 849 with it, 26 without; icub's posture level, which the level above pins onto many
+    faces, is "primal infeasible" both ways, and the iterate without it polishes to the certified optimum).
+    The infeasibility certificates' thresholds are 1e-9 instead of 1e-4: at 1e-4 they misfire on the
     small, well-posed problems of a task stack (a Hessian eigenvalue of 1e-5 is "dual infeasible").
 
     Args:
@@ -356,18 +373,19 @@ class WarmQP(Backend):
     """
 
     name = "proxqp"
-    widen_on_failure = False
 
     def __init__(self, eps_abs: float, max_iter: int) -> None:
         super().__init__(eps_abs, max_iter)
         self._qps: dict[tuple[int, int, bool], proxsuite.proxqp.dense.QP] = {}
 
     def _core(self, red: Reduced, guess: np.ndarray) -> tuple[np.ndarray, bool, str]:
+        return self._proxqp(red, guess, equilibrate=True)
+
+    def _attempts(self, red: Reduced, guess: np.ndarray):
+        """With proxsuite's Ruiz equilibration, then without it (see the class docstring)."""
+        yield self._proxqp(red, guess, equilibrate=True)
         y, ok, name = self._proxqp(red, guess, equilibrate=False)
-        if not ok:  # without the equilibration proxqp can misread a level as infeasible (talos's COM level)
-            y, ok, name = self._proxqp(red, guess, equilibrate=True)
-            name += " (with Ruiz equilibration)"
-        return y, ok, name
+        yield y, ok, name + " (without equilibration)"
 
     def _proxqp(self, red: Reduced, guess: np.ndarray, equilibrate: bool) -> tuple[np.ndarray, bool, str]:
         key = (len(red.q), len(red.lo), equilibrate)
