@@ -35,6 +35,25 @@ def pytest_configure(config: pytest.Config) -> None:
     )
 
 
+@pytest.fixture
+def run_cli(capsys: pytest.CaptureFixture[str]) -> Callable[..., tuple[int, str, str]]:
+    """``run_cli(*argv)``: ``wbc-twmm ARGV`` in this process, returning (exit status, stdout, stderr).
+
+    A usage error's ``SystemExit`` gives its status; any other uncaught exception fails the test.
+    """
+    from wbc_twmm import cli
+
+    def run(*argv: str) -> tuple[int, str, str]:
+        try:
+            code = cli.main(list(argv))
+        except SystemExit as exit_:
+            code = exit_.code
+        captured = capsys.readouterr()
+        return code, captured.out, captured.err
+
+    return run
+
+
 @pytest.fixture(scope="module")
 def robot():
     """The two-wheel robot (Table VII)."""

@@ -15,19 +15,9 @@ from wbc_twmm.logs import RunLog
 SHORT = ["run", "rough-floor", "--rrc-only", "--duration", "1", "--no-progress", "--plates", "flat"]
 
 
-def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    """In-process ``wbc-twmm ARGV``: (exit status, stdout, stderr)."""
-    try:
-        code = cli.main(list(argv))
-    except SystemExit as exit_:
-        code = exit_.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
-def test_design_enhanced_runs_the_enhanced_controller_and_says_so(tmp_path, capsys):
+def test_design_enhanced_runs_the_enhanced_controller_and_says_so(tmp_path, run_cli):
     out = tmp_path / "enhanced"
-    code, _, stderr = run_cli(capsys, *SHORT, "--design", "enhanced", "--out", str(out))
+    code, _, stderr = run_cli(*SHORT, "--design", "enhanced", "--out", str(out))
     assert code == 0, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["design"] == "enhanced"
@@ -49,15 +39,15 @@ def test_gain_options_modify_the_chosen_designs_gains():
 
 
 @pytest.mark.parametrize("option", [["--accelerometer", "0.1"], ["--body-angle-crossover", "0.5"]])
-def test_design_enhanced_refuses_the_body_angle_estimator_in_one_line(tmp_path, capsys, option):
+def test_design_enhanced_refuses_the_body_angle_estimator_in_one_line(tmp_path, run_cli, option):
     out = tmp_path / "refused"
-    code, stdout, stderr = run_cli(capsys, *SHORT, "--design", "enhanced", *option, "--out", str(out))
+    code, stdout, stderr = run_cli(*SHORT, "--design", "enhanced", *option, "--out", str(out))
     assert code == 2
     assert stderr.count("\n") == 1 and option[0] in stderr and "--design enhanced" in stderr
     assert "Traceback" not in stderr and stdout == ""
     assert not out.exists()  # refused before any simulation: nothing written
 
 
-def test_unknown_design_is_a_usage_error(capsys):
-    code, _, stderr = run_cli(capsys, "run", "rough-floor", "--design", "magic")
+def test_unknown_design_is_a_usage_error(run_cli):
+    code, _, stderr = run_cli("run", "rough-floor", "--design", "magic")
     assert code == 2 and "--design" in stderr and stderr.count("\n") == 1

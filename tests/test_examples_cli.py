@@ -70,16 +70,6 @@ def study(shared_runs) -> tuple[Path, subprocess.CompletedProcess]:
     return folder / "out", subprocess.CompletedProcess(args, returncode, stdout, stderr)
 
 
-def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    """In-process ``wbc-twmm ARGV``: (exit status, stdout, stderr). An uncaught exception fails the test."""
-    try:
-        code = cli.main(list(argv))
-    except SystemExit as exit_:
-        code = exit_.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
 # -- the main job --------------------------------------------------------------------------------------------------
 def test_rough_floor_example_writes_every_file(study):
     out, done = study
@@ -182,13 +172,13 @@ def test_replay_is_self_contained_html(study):
     assert "<html" in html[:2000].lower() and len(html) > 100_000  # meshcat's bundle is inlined
 
 
-def test_a_run_that_fell_still_gets_its_figures_and_table(study, tmp_path, capsys):
+def test_a_run_that_fell_still_gets_its_figures_and_table(study, tmp_path, run_cli):
     out, _ = study
     log = RunLog.load(out / "with_rrc")
     short = RunLog({k: v[:400] for k, v in log.arrays.items()}, {**log.metadata, "status": "fell"})
     short.metadata["status_detail"] = "|θ0| = 0.501 rad > 0.5 at t = 0.400 s"
     short.save(tmp_path / "fell")
-    code, stdout, stderr = run_cli(capsys, "plot", str(tmp_path / "fell.npz"), "--out", str(tmp_path / "figs"))
+    code, stdout, stderr = run_cli("plot", str(tmp_path / "fell.npz"), "--out", str(tmp_path / "figs"))
     assert code == 0, stderr
     assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == sorted(FIGURES)
     table = report.format_table({"with RRC": report.run_metrics(short), "without RRC": report.run_metrics(log)})
@@ -198,14 +188,14 @@ def test_a_run_that_fell_still_gets_its_figures_and_table(study, tmp_path, capsy
     assert any("fell at 0.40 s" in text for text in legend)
 
 
-def test_a_run_that_blew_up_is_measured_and_replayed_up_to_the_blow_up(study, tmp_path, capsys):
+def test_a_run_that_blew_up_is_measured_and_replayed_up_to_the_blow_up(study, tmp_path, run_cli):
     out, _ = study
     log = RunLog.load(out / "with_rrc")
     arrays = {k: v[:300].copy() for k, v in log.arrays.items()}
     for key in ("q", "cog", "theta_body"):
         arrays[key][-2:] = np.inf
     RunLog(arrays, {**log.metadata, "status": "nonfinite"}).save(tmp_path / "blown")
-    code, stdout, stderr = run_cli(capsys, "replay", str(tmp_path / "blown.npz"))
+    code, stdout, stderr = run_cli("replay", str(tmp_path / "blown.npz"))
     assert code == 0, stderr
     assert f"non-finite from t = {arrays['t'][-2]:.4f} s" in stdout and (tmp_path / "blown.html").is_file()
     result = report.run_metrics(RunLog.load(tmp_path / "blown"))
@@ -218,8 +208,8 @@ SUBCOMMANDS = [[], ["run"], ["run", "rough-floor"], ["run", "paper-sim"], ["repl
 
 
 @pytest.mark.parametrize("words", SUBCOMMANDS, ids=lambda w: " ".join(w) or "wbc-twmm")
-def test_help_of_every_subcommand(capsys, words):
-    code, stdout, _ = run_cli(capsys, *words, "--help")
+def test_help_of_every_subcommand(run_cli, words):
+    code, stdout, _ = run_cli(*words, "--help")
     assert code == 0
     assert stdout.startswith("usage: wbc-twmm")
     assert len(stdout.splitlines()) >= 4
@@ -263,8 +253,8 @@ def test_entry_point_and_examples_answer_help():
         ([], "required: COMMAND"),
     ],
 )
-def test_bad_arguments_give_one_line_and_status_2(capsys, argv, needle):
-    code, stdout, stderr = run_cli(capsys, *argv)
+def test_bad_arguments_give_one_line_and_status_2(run_cli, argv, needle):
+    code, stdout, stderr = run_cli(*argv)
     assert code == 2
     assert stdout == ""
     assert len(stderr.strip().splitlines()) == 1, stderr
@@ -308,28 +298,28 @@ def _malformed_logs(folder: Path, good: Path) -> dict[str, Path]:
 
 
 @pytest.mark.parametrize("command", ["plot", "replay"])
-def test_unreadable_or_malformed_log_is_a_clear_error(study, tmp_path, capsys, command):
+def test_unreadable_or_malformed_log_is_a_clear_error(study, tmp_path, run_cli, command):
     out, _ = study
     for case, path in _malformed_logs(tmp_path / "logs", out / "with_rrc.npz").items():
-        code, _, stderr = run_cli(capsys, command, str(path), "--out", str(tmp_path / "out"))
+        code, _, stderr = run_cli(command, str(path), "--out", str(tmp_path / "out"))
         assert code == 1, case
         lines = stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("wbc-twmm: error:") and path.stem in lines[0], (case, stderr)
 
 
-def test_plot_and_replay_of_a_good_log(study, tmp_path, capsys):
+def test_plot_and_replay_of_a_good_log(study, tmp_path, run_cli):
     out, _ = study
-    code, stdout, stderr = run_cli(capsys, "replay", str(out / "without_rrc.npz"), "--out", str(tmp_path / "r.html"))
+    code, stdout, stderr = run_cli("replay", str(out / "without_rrc.npz"), "--out", str(tmp_path / "r.html"))
     assert code == 0, stderr
     assert (tmp_path / "r.html").stat().st_size > 10_000 and "r.html" in stdout
     logs = [str(out / "with_rrc.npz"), str(out / "without_rrc.npz")]
-    code, _, stderr = run_cli(capsys, "plot", *logs, "--out", str(tmp_path / "plots"))
+    code, _, stderr = run_cli("plot", *logs, "--out", str(tmp_path / "plots"))
     assert code == 0, stderr
     assert png_size(tmp_path / "plots" / "fig16_link1.png") == EXPECTED_PIXELS
 
 
-def test_analyze_prints_the_rrc_design_and_the_certificate(capsys):
-    code, stdout, stderr = run_cli(capsys, "analyze")
+def test_analyze_prints_the_rrc_design_and_the_certificate(run_cli):
+    code, stdout, stderr = run_cli("analyze")
     assert code == 0, stderr
     assert "designed gains" in stdout and "closed-loop certificate" in stdout
     assert len(re.findall(r"^  with(out)? RRC: (STABLE|UNSTABLE), spectral radius", stdout, flags=re.M)) == 2
@@ -356,20 +346,20 @@ def test_save_figure_writes_the_fixed_size(tmp_path):
         cog_figure({}, "x")
 
 
-def test_rough_floor_run_takes_a_random_floor_and_the_body_damping_option(tmp_path, capsys):
+def test_rough_floor_run_takes_a_random_floor_and_the_body_damping_option(tmp_path, run_cli):
     out = tmp_path / "damped"
     argv = ["run", "rough-floor", "--rrc-only", "--duration", "0.5", "--no-progress", "--out", str(out)]
-    code, stdout, stderr = run_cli(capsys, *argv, "--plates", "random:1", "--kvd-hf", "35", "--kvd-hf-corner", "5")
+    code, stdout, stderr = run_cli(*argv, "--plates", "random:1", "--kvd-hf", "35", "--kvd-hf-corner", "5")
     assert code == 0, stderr
     log = RunLog.load(out / "with_rrc.npz")
     assert log.metadata["gains"]["kvd_hf"] == 35.0 and log.metadata["gains"]["kvd_hf_corner"] == 5.0
     assert log.metadata["terrain"] == random_rough_floor(1).as_list()
 
 
-def test_rough_floor_run_takes_an_accelerometer_inclinometer(tmp_path, capsys):
+def test_rough_floor_run_takes_an_accelerometer_inclinometer(tmp_path, run_cli):
     out = tmp_path / "accelerometer"
     argv = ["run", "rough-floor", "--rrc-only", "--duration", "0.5", "--no-progress", "--out", str(out)]
-    code, stdout, stderr = run_cli(capsys, *argv, "--accelerometer", "0.125")
+    code, stdout, stderr = run_cli(*argv, "--accelerometer", "0.125")
     assert code == 0, stderr
     log = RunLog.load(out / "with_rrc.npz")
     assert log.status == "completed"

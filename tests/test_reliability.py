@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wbc_twmm import cli
 from wbc_twmm.controller import WholeBodyController
 from wbc_twmm.logs import LogFormatError, RunLog, load_log
 from wbc_twmm.model import load_robot
@@ -82,15 +81,6 @@ def one_line_error(stderr: str) -> str:
     assert len(lines) == 1, stderr
     assert "Traceback" not in stderr
     return lines[0]
-
-
-def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
-    try:
-        code = cli.main(list(argv))
-    except SystemExit as exit_:
-        code = exit_.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 class Reader:
@@ -216,7 +206,7 @@ def test_simulate_wants_a_plant_and_a_controller(closed_loop):
         (lambda t: t.__setitem__(4, np.nan), "finite"),
     ],
 )
-def test_loader_checks_that_time_is_finite_and_increasing(earlier, tmp_path, capsys, change, needle):
+def test_loader_checks_that_time_is_finite_and_increasing(earlier, tmp_path, run_cli, change, needle):
     log = RunLog.load(earlier / "with_rrc")
     change(log.arrays["t"])
     log.save(tmp_path / "edited")
@@ -226,7 +216,7 @@ def test_loader_checks_that_time_is_finite_and_increasing(earlier, tmp_path, cap
     with pytest.raises(LogFormatError, match=needle):
         load_log(tmp_path / "edited.npz")
     for command in ("plot", "replay"):
-        code, _, stderr = run_cli(capsys, command, str(tmp_path / "edited.npz"), "--out", str(tmp_path / "x.html"))
+        code, _, stderr = run_cli(command, str(tmp_path / "edited.npz"), "--out", str(tmp_path / "x.html"))
         assert code == 1 and "edited.npz" in one_line_error(stderr)
 
 
@@ -260,7 +250,7 @@ def _busy_port() -> tuple[socket.socket, int]:
         (["replay", "{log}", "--out", "{new}/r.html", "--serve", "--port", "{busy}"], "--port"),
     ],
 )
-def test_bad_command_lines_are_one_line_and_status_2_before_any_work(earlier, tmp_path, capsys, argv, flag):
+def test_bad_command_lines_are_one_line_and_status_2_before_any_work(earlier, tmp_path, run_cli, argv, flag):
     (tmp_path / "file").write_text("not a folder\n")
     (tmp_path / "foreign").mkdir()
     (tmp_path / "foreign" / "notes.txt").write_text("mine\n")
@@ -275,7 +265,7 @@ def test_bad_command_lines_are_one_line_and_status_2_before_any_work(earlier, tm
         "busy": port,
     }
     try:
-        code, stdout, stderr = run_cli(capsys, *(a.format(**values) for a in argv))
+        code, stdout, stderr = run_cli(*(a.format(**values) for a in argv))
     finally:
         listener.close()
     assert code == 2
@@ -427,7 +417,7 @@ def test_an_interrupted_run_keeps_the_earlier_set_whole(earlier, tmp_path, stage
     assert leftovers(out) == []
 
 
-def test_a_killed_run_leaves_the_earlier_set_and_the_next_run_cleans_up(earlier, tmp_path, capsys):
+def test_a_killed_run_leaves_the_earlier_set_and_the_next_run_cleans_up(earlier, tmp_path, run_cli):
     out = tmp_path / "rough_floor"
     shutil.copytree(earlier, out)
     before = digest(out)
@@ -439,7 +429,7 @@ def test_a_killed_run_leaves_the_earlier_set_and_the_next_run_cleans_up(earlier,
     err.join()
     proc.stdout.close()
     assert digest(out) == before and leftovers(out) == [f".rough_floor.staging-{proc.pid}"]
-    code, _, _ = run_cli(capsys, "run", "rough-floor", "--out", str(out), "--duration", "1e-5")  # stops at once
+    code, _, _ = run_cli("run", "rough-floor", "--out", str(out), "--duration", "1e-5")  # stops at once
     assert code == 2 and digest(out) == before and leftovers(out) == []
 
 
@@ -524,8 +514,8 @@ def test_start_up_imports_nothing_it_does_not_need(code, absent):
     assert not loaded & set(absent), sorted(loaded & set(absent))
 
 
-def test_a_command_of_another_module_is_registered_when_used(capsys):
-    code, stdout, _ = run_cli(capsys, "sweep", "--help")  # wbc_twmm.sweep.cli's register(), through cli.COMMANDS
+def test_a_command_of_another_module_is_registered_when_used(run_cli):
+    code, stdout, _ = run_cli("sweep", "--help")  # wbc_twmm.sweep.cli's register(), through cli.COMMANDS
     assert code == 0 and stdout.startswith("usage: wbc-twmm sweep") and "--workers" in stdout
 
 
