@@ -101,9 +101,13 @@ def test_soles_hold_and_forces_balance_the_floating_base(romeo, method):
     assert np.abs(gap).max() < 1e-6  # N or N·m: the base's acceleration comes from the contact forces
     if method != "qp-weighted":  # the weighted QP trades the COM against the posture: no priority claimed
         assert com_residual(model, q, v, sol.qdd, com) < 1e-8  # strict priority: the primary is met
-    if method in ("qp", "qp-weighted"):
-        # qp-weighted reaches the weighted least squares under the contacts (no bound binds): solved, not damped
+    if method == "qp":
         assert sol.status is Status.SOLVED, sol.message
+    if method == "qp-weighted":  # it trades the COM (its primary) against the posture: degraded, and says so
+        assert com_residual(model, q, v, sol.qdd, com) > 1e-3
+        assert sol.status is Status.DEGRADED and "traded off by the weights" in sol.message, sol.message
+        assert "damped" not in sol.message and "bounds active" not in sol.message  # neither happens here
+    if method in ("qp", "qp-weighted"):
         weight = pin.computeTotalMass(model) * 9.81
         for c in soles:
             assert cone_violation(c, sol.contact_variables[c.name]) < 1e-9 * weight

@@ -417,9 +417,10 @@ def test_singular_pose_and_unreachable_target_5000_ticks_stay_bounded(panda, met
         sol = stack.solve(config)
         assert np.all(np.isfinite(sol.qdd))
         assert "bounds active" not in sol.message  # there are no bounds in this stack
-        if sol.status is Status.DEGRADED:
-            assert "damped" in sol.message, sol.message  # the true reason
-            damped += 1
+        if sol.status is Status.DEGRADED:  # a true reason (the weighted QP also trades its primary by the weights)
+            reasons = ("damped", "traded off by the weights") if method == "qp-weighted" else ("damped",)
+            assert any(r in sol.message for r in reasons), sol.message
+            damped += "damped" in sol.message
         ratio = np.linalg.norm(sol.qdd_joints) / documented_bound(stack, com, posture)
         worst = max(worst, ratio)
         v = v + dt * sol.qdd
@@ -428,8 +429,7 @@ def test_singular_pose_and_unreachable_target_5000_ticks_stay_bounded(panda, met
     assert worst <= 1.0 + 1e-9, worst
     assert np.all(np.isfinite(q)) and np.abs(v).max() < 1e3
     assert damped > 0
-    if method != "qp-weighted":  # the hierarchies end stretched toward the target, still damped
-        assert sol.status is Status.DEGRADED  # (the weighted QP ends at its weighted optimum away from σ < ε)
+    assert sol.status is Status.DEGRADED  # every method ends short of the unreachable target, and says so
 
 
 def test_limits_are_sized_by_a_floating_base_model():

@@ -66,11 +66,12 @@ def test_importing_the_tasks_does_not_read_package_metadata():
     assert out.strip() == "False"
 
 
-def test_weighted_qp_on_two_soles_is_solved_not_falsely_damped(icub):
+def test_weighted_qp_on_two_soles_is_not_falsely_damped(icub):
     """qp-weighted with contacts said "damped" every tick: it compared with a least squares that floats the base.
 
     The reference is now the least squares under the contact and passive-dynamics equalities; on a well-posed
-    stance the weighted QP reaches it (status solved), and the soles and the equation of motion still hold.
+    stance the weighted QP reaches it, and the soles and the equation of motion still hold. Its primary (the COM)
+    is traded against the posture, which the status says (degraded, not "damped", not "bounds active").
     """
     model = icub.model
     data = model.createData()
@@ -84,7 +85,10 @@ def test_weighted_qp_on_two_soles_is_solved_not_falsely_damped(icub):
     dyn = Dynamics(actuated=icub.actuated_joints, tau_max=tau_max, passive=("root_joint",))
     stack = TaskStack(model, [com, posture], method="qp-weighted", dynamics=dyn, contacts=soles)
     sol = stack.solve(Configuration(model, q, v))
-    assert sol.status is Status.SOLVED, sol.message
+    assert sol.status is Status.DEGRADED and "traded off by the weights" in sol.message, sol.message
+    assert "damped" not in sol.message and "bounds active" not in sol.message
+    pin.centerOfMass(model, data, q, v, sol.qdd)
+    assert np.linalg.norm(data.acom[0] - com.acceleration) > 1e-3  # the COM is indeed not met
     pin.forwardKinematics(model, data, q, v, sol.qdd)
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)

@@ -563,14 +563,16 @@ class TaskStack:
             ref_task = second.tasks[0]
             ref_task.update(configuration)
             second.pending = (ref_task.jacobian, ref_task.acceleration, None, cols, False)  # a joint-space task
+        if not A.flags.c_contiguous:
+            A = np.ascontiguousarray(A)  # a stack on some of the joints: one compiled signature per kernel
         if closed_form:
             phi = second.reference() if mode else w_inv  # any array of the right size without a reference (unread)
             eps = self.threshold * max(1.0, math.sqrt(float(b @ b)) / (self.threshold * self.max_step))
             solved = kernel(A, b, w_inv, phi, mode > 0, mode == 2, eps * eps, x)
         else:
             ref = ref_task.acceleration if mode else w_inv[:0]
-            if not (A.flags.c_contiguous and b.flags.c_contiguous and ref.flags.c_contiguous):
-                A, b, ref = np.ascontiguousarray(A), np.ascontiguousarray(b), np.ascontiguousarray(ref)  # one signature
+            if not (b.flags.c_contiguous and ref.flags.c_contiguous):
+                b, ref = np.ascontiguousarray(b), np.ascontiguousarray(ref)  # one compiled signature
             solved = kernel(A, b, w_inv, sel, self.levels[-1].scale, ref, mode, self.threshold, self.max_step, x)
         if not solved:
             return None
@@ -778,6 +780,7 @@ class TaskStack:
                 z, backup = rescued
                 notes.append(f"the weighted QP ended with {name}; solved again by {backup}")
             self._note_active_bounds(z, hard, None, notes, lam)
+            self._note_unmet_primary(z[: self.n], hard, notes)
             return z[: self.n], z[self.n :] * self._force_unit, Status.SOLVED
         if self.method == "qp-paper":
             return self._qp_paper(dyn, hard, notes)
@@ -959,6 +962,24 @@ class TaskStack:
             notes.append(f"bounds active ({'; '.join(active)}): " + ", ".join(lost))
         elif weighted:
             notes.append(f"damped (λ = {lam:.3g}, the request exceeds ε·max_step or σ is small): " + ", ".join(lost))
+
+    def _note_unmet_primary(self, x: np.ndarray, hard: _Hard, notes: list[str]) -> None:
+        """"qp-weighted": say why the first level is not met when its residual exceeds 1e-6·(1 + max|ẍ_des|).
+
+        The reason is true by construction: "unreachable" when the level alone (undamped least squares under the
+        equalities every level keeps, no bounds) cannot be met either, else "traded off" against the lower levels
+        by the weights (with the bounds or the damping, named in their own notes, as possible further causes).
+        """
+        first = self.levels[0]
+        residual = first.residual(x)
+        tol = 1e-6 * (1.0 + float(np.abs(first.b / first.scale).max()))
+        if residual <= tol:
+            return
+        best = first.residual(self._weighted_reference(first.A, first.b, hard))
+        if best > tol:
+            notes.append(f"{first.name!r} unreachable: residual {residual:.3g} (at best {best:.3g} without bounds)")
+        else:
+            notes.append(f"{first.name!r} not met (residual {residual:.3g}): traded off by the weights")
 
     def _weighted_reference(self, A: np.ndarray, b: np.ndarray, hard: _Hard) -> np.ndarray:
         """q̈ of the undamped least squares min ‖A·q̈ − b‖ under the equalities every level keeps, without bounds.
