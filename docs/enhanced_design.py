@@ -62,6 +62,7 @@ from wbc_twmm.lqg import (  # noqa: E402
     noise_variances,
     output_feedback_cost,
     simulate_linear,
+    simulate_output_feedback,
 )
 from wbc_twmm.params import heavier, longer, nominal  # noqa: E402
 from wbc_twmm.plant import Plant, SensorParams  # noqa: E402
@@ -224,6 +225,40 @@ def output_feedback() -> None:
         )
 
 
+def _per_edge_on_the_plant(run) -> np.ndarray | str:
+    """√(Σ z²/2) [m·√tick] of a 5 mm plate at 0.6 m/s (two edges) on the nonlinear plant, less a flat floor."""
+    try:
+        logs = {n: run(t) for n, t in (("plate", Terrain([(0.0, 0.6, 0.005)])), ("flat", flat_floor()))}
+    except ValueError:  # the currents became non-finite: the loop diverged
+        return "diverged"
+    return np.sqrt((high_pass(logs["plate"]["cog"] - logs["flat"]["cog"], 1000.0) ** 2).sum(axis=0) / 2.0)
+
+
+def nonlinear_check() -> None:
+    print("\nthe optimal controllers (effort 1e-8) on the nonlinear plant over one plate, per edge / baseline's")
+    plant_robot = sliding(NOMINAL)
+    base = np.sqrt(closed_loop_cost(lambda _: controller("paper baseline"), plant_robot))
+    full_model = linearise_plant(plant_robot)
+    full_system = edge_system(full_model, plant_robot)
+    model = linearise_plant(plant_robot, wheel_angle=True)
+    system = edge_system(model, plant_robot)
+    Cy = measurement_model(plant_robot, model)
+    wheel = int(np.flatnonzero(model.keep == NOMINAL.joints["wheel"].idx_q)[0])
+    for axis, weights in ((0, (1.0, 0.0)), (1, (0.0, 1.0))):
+        _, gain = optimal_cost(full_system, weights, 1e-8, LIMITS)
+        lqg = output_feedback_cost(system, Cy, noise_variances(), weights, 1e-8, LIMITS, wheel)
+        runs = {
+            "full information": lambda t, g=gain: simulate_full_information(
+                full_model, full_system, g, NOMINAL, t, 0.6, 2.5
+            ),
+            "LQG, the sensors": lambda t, r=lqg: simulate_output_feedback(model, r, NOMINAL, t, 0.6, 2.5),
+        }
+        for name, run in runs.items():
+            cost = _per_edge_on_the_plant(run)
+            text = cost if isinstance(cost, str) else f"x {cost[0] / base[0]:.4f}, z {cost[1] / base[1]:.4f}"
+            print(f"| {'xz'[axis]}-optimal | {name} | {text} |")
+
+
 LOOPS = {
     "filter on the sliding plant, effort 1e-3, velocity noise 1e-2": dict(effort=1e-3, force_noise=1e-2),
     "filter on the sliding plant, effort 1e-4, velocity noise 1e-2": dict(effort=1e-4, force_noise=1e-2),
@@ -361,6 +396,7 @@ def main() -> None:
         bound()
     if args.output_feedback:
         output_feedback()
+        nonlinear_check()
     if args.lqg_loop:
         lqg_loop(args.workers)
     if not args.skip_runs:

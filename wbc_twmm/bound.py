@@ -401,6 +401,29 @@ def closed_loop_cost(
     return (z**2).sum(axis=0)
 
 
+def rolling_plant(
+    model: PlantModel, robot: TwmmRobot, terrain: Terrain, speed: float, start: float, sensors: SensorParams
+) -> tuple[Plant, np.ndarray]:
+    """The plant at the model's equilibrium, rolling at ``speed`` from ``start`` [m] over ``terrain``.
+
+    Returns the plant and the reference state (the plant's state vector without the latched currents: the
+    equilibrium with the rolling speed; the robot's position and wheel angle as at the start).
+    """
+    plant = Plant(robot, terrain=terrain, sensors=sensors)
+    plant.load_state_vector(model.state)
+    j = robot.joints
+    state = plant.state_vector()
+    state[j["base_x"].idx_q] = start
+    state[j["wheel"].idx_q] = start / robot.rolling_radius
+    nv = robot.model.nv
+    velocity_x, velocity_w = nv + 3 + j["base_x"].idx_v, nv + 3 + j["wheel"].idx_v
+    state[velocity_x], state[velocity_w] = speed, speed / robot.rolling_radius
+    reference = state[:-4].copy()
+    state[j["base_z"].idx_q] += rigid_path_height(terrain, start, robot.params.wheel_radius) - PLATE_UNDER_WHEEL
+    plant.load_state_vector(state)
+    return plant, reference
+
+
 def simulate_full_information(
     model: PlantModel,
     system: EdgeSystem,
@@ -419,20 +442,9 @@ def simulate_full_information(
     only what it does to the state). x_ref rolls at ``speed``. Returns the log arrays ``t``, ``cog`` (true COG
     about the axle [m]), ``x`` (axle position [m]) and ``currents`` [A].
     """
-    plant = Plant(robot, terrain=terrain, sensors=_IDEAL)
-    plant.load_state_vector(model.state)
+    plant, reference = rolling_plant(model, robot, terrain, speed, start, _IDEAL)
     n_full = plant.state_vector().size
     j = robot.joints
-    state = plant.state_vector()
-    state[j["base_x"].idx_q] = start
-    state[j["wheel"].idx_q] = start / robot.rolling_radius
-    nv = robot.model.nv
-    velocity_x, velocity_w = nv + 3 + j["base_x"].idx_v, nv + 3 + j["wheel"].idx_v
-    state[velocity_x], state[velocity_w] = speed, speed / robot.rolling_radius
-    state[j["base_z"].idx_q] += rigid_path_height(terrain, start, robot.params.wheel_radius) - PLATE_UNDER_WHEEL
-    plant.load_state_vector(state)
-    reference = model.state[: n_full - 4].copy()
-    reference[velocity_x], reference[velocity_w] = speed, speed / robot.rolling_radius
     reference_z = reference[j["base_z"].idx_q] - PLATE_UNDER_WHEEL  # the axle's height over a floor at z = 0
     reference = reference[model.keep]
     radius = robot.params.wheel_radius

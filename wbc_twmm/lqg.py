@@ -43,7 +43,7 @@ from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
 from .bound import PLATE_UNDER_WHEEL, EdgeSystem, PlantModel, _plant_on_plate
 from .model import TwmmRobot
-from .plant import SensorParams
+from .plant import Command, SensorParams
 
 SENSORS = ("motor 1", "motor 2", "motor 3", "wheel", "inclinometer", "gyro")
 """The channels of :func:`measurement_model`, in order."""
@@ -116,6 +116,7 @@ class OutputFeedback:
             currents' uᵀRu and the weights; equal to :attr:`weighted` when the Lyapunov solve agrees).
         weighted: Σ w·z² + uᵀRu per edge from the Lyapunov solve (the number the formula predicts).
         K: the LQ gain (u = −K·x̂), L: the Kalman gain (x̂⁺ = x̂⁻ + L·(y − C_y·x̂⁻)).
+        A, B: the system they were designed on (the filter's model).
         closed: the closed loop's matrix on [x_a without the wheel angle, e = x_a − x̂⁻].
     """
 
@@ -127,6 +128,8 @@ class OutputFeedback:
     K: np.ndarray
     L: np.ndarray
     closed: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
 
 
 def kalman_gain(A: np.ndarray, C: np.ndarray, W: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,7 +198,7 @@ def output_feedback_cost(
     total = edge + noise
     state_cost = np.trace(Qr @ edge_cov[:m, :m]) + np.trace(Qr @ noise_cov[:m, :m]) / edge_rate
     weighted = float(state_cost + effort_edge + effort_noise)
-    return OutputFeedback(edge, noise, total, float(formula), weighted, K, L, closed)
+    return OutputFeedback(edge, noise, total, float(formula), weighted, K, L, closed, A, B)
 
 
 def simulate_linear(
@@ -396,3 +399,61 @@ class PlantLqgLoop:
         n = self._prior.size
         self._prior = np.array(state[:n], dtype=float)
         self._filters = np.array(state[n:], dtype=float).reshape(self._filters.shape)
+
+
+def simulate_output_feedback(
+    model: PlantModel,
+    result: OutputFeedback,
+    robot: TwmmRobot,
+    terrain,
+    speed: float,
+    duration: float,
+    start: float = -0.5,
+    sensors: SensorParams | None = None,
+) -> dict[str, np.ndarray]:
+    """The optimal output-feedback (LQG) controller on the nonlinear plant, rolling at ``speed`` over ``terrain``.
+
+    The counterpart of :func:`wbc_twmm.bound.simulate_full_information` that a robot could run: u = u* − K·x̂, x̂
+    the Kalman filter's estimate of the deviation from the rolling reference, fed only by the plant's sensors
+    (quantised encoders, ``sensors`` as simulated: ``SensorParams()`` by default) and the currents it commanded.
+    ``model`` keeps the wheel angle (``linearise_plant(..., wheel_angle=True)``), ``result`` is
+    :func:`output_feedback_cost` on its edge system. Returns the log arrays ``t``, ``cog`` (true COG about the axle
+    [m]), ``x`` (axle position [m]) and ``currents`` [A].
+    """
+    from .bound import rolling_plant  # noqa: PLC0415 (bound imports nothing of this module)
+
+    plant, reference = rolling_plant(
+        model, robot, terrain, speed, start, SensorParams() if sensors is None else sensors
+    )
+    wheel = robot.joints["wheel"].idx_q
+    Cy = measurement_model(robot, model)
+    column = int(np.flatnonzero(model.keep == wheel)[0])
+    equilibrium = _plant_on_plate(robot, PLATE_UNDER_WHEEL)
+    equilibrium.load_state_vector(model.state)
+    m = equilibrium.measure()
+    readings = np.array([*m.motor_angles, m.wheel_angle, m.body_angle, m.body_rate])
+    readings += Cy[:, column] * (reference[wheel] - model.state[wheel])  # the reference's wheel angle at the start
+    n = result.K.shape[1]
+    C = np.zeros((Cy.shape[0], n))
+    C[:, : Cy.shape[1]] = Cy
+    A, B = result.A, result.B
+    substeps = round(model.period / plant.dt)
+    ticks = int(round(duration / model.period))
+    rows = np.empty((ticks, plant.truth_row_size))
+    currents = np.empty((ticks, 4))
+    prior = np.zeros(n)
+    roll = Cy[:, column] * speed / robot.rolling_radius * model.period  # the readings' drift per tick, rolling
+    for k in range(ticks):
+        m = plant.measure()
+        y = np.array([*m.motor_angles, m.wheel_angle, m.body_angle, m.body_rate]) - readings - k * roll
+        posterior = prior + result.L @ (y - C @ prior)
+        du = -result.K @ posterior
+        u = model.currents + du
+        command = Command(u[:3].copy(), float(u[3]))
+        for _ in range(substeps):
+            plant.step(command)
+        plant.write_truth_row(rows[k])
+        currents[k] = u
+        prior = A @ posterior + B @ du
+    truth = plant.truth_from_rows(rows)
+    return {"t": truth["t"], "cog": truth["cog"], "x": truth["x_axle"][:, 0], "currents": currents}
