@@ -26,7 +26,14 @@ from wbc_twmm.certificate import closed_loop_eigenvalues
 from wbc_twmm.controller import SensorFault, WholeBodyController
 from wbc_twmm.enhanced import EnhancedController, enhanced_gains
 from wbc_twmm.gains import designed
-from wbc_twmm.lqg import EDGE_RATE, measurement_model, noise_variances, output_feedback_cost, simulate_linear
+from wbc_twmm.lqg import (
+    EDGE_RATE,
+    measurement_model,
+    noise_variances,
+    output_feedback_cost,
+    simulate_linear,
+    simulate_output_feedback,
+)
 from wbc_twmm.params import RobotParams, heavier, longer
 from wbc_twmm.plant import Plant
 from wbc_twmm.scenarios import rough_floor
@@ -195,11 +202,11 @@ def sensed():
     model = linearise_plant(plant_robot, wheel_angle=True)
     baseline = closed_loop_cost(lambda _: WholeBodyController(NOMINAL, rrc=False), plant_robot)
     wheel = int(np.flatnonzero(model.keep == NOMINAL.joints["wheel"].idx_q)[0])
-    return edge_system(model, plant_robot), measurement_model(plant_robot, model), wheel, baseline
+    return edge_system(model, plant_robot), measurement_model(plant_robot, model), wheel, baseline, model
 
 
 def test_sensor_model_reads_the_encoders_inclinometer_and_gyro(sensed):
-    _, Cy, _, _ = sensed
+    Cy = sensed[1]
     # each channel reads one state with unit gain, but the wheel encoder: the wheel angle relative to the body
     assert np.allclose(np.sort(np.abs(Cy), axis=1)[:, -1], 1.0, atol=1e-6)
     assert np.count_nonzero(np.abs(Cy[3]) > 0.5) == 2 and np.count_nonzero(np.abs(np.delete(Cy, 3, 0)) > 1e-6) == 5
@@ -209,7 +216,7 @@ def test_sensor_model_reads_the_encoders_inclinometer_and_gyro(sensed):
 def test_output_feedback_bound_halves_both_axes_with_the_robots_sensors(sensed, edge, axis):
     """docs/enhanced.md: the LQG optimum with the encoders, inclinometer and gyro (currents within their limits at
     effort 1e-8) is far below half the baseline, and above the full-information bound (it knows less)."""
-    system, Cy, wheel, baseline = sensed
+    system, Cy, wheel, baseline, _ = sensed
     weights = (1.0, 0.0) if axis == 0 else (0.0, 1.0)
     lqg = output_feedback_cost(system, Cy, noise_variances(), weights, 1e-8, LIMITS, wheel)
     full, _ = optimal_cost(edge[2], weights, 1e-8, LIMITS)
@@ -222,7 +229,7 @@ def test_output_feedback_bound_halves_both_axes_with_the_robots_sensors(sensed, 
 def test_output_feedback_cost_matches_a_tick_by_tick_run_of_the_lqg_loop(sensed):
     """Second method: the estimator and gain run on the linear model; the edge's energy (no noise) and the
     noise's (uniform, as the encoders' quantisation error) against the Lyapunov solves."""
-    system, Cy, wheel, _ = sensed
+    system, Cy, wheel, _, _ = sensed
     variances = noise_variances()
     lqg = output_feedback_cost(system, Cy, variances, (0.0, 1.0), 1e-8, LIMITS, wheel)
     z, _ = simulate_linear(system, lqg, Cy, 0.0 * variances, 3000)
@@ -240,3 +247,12 @@ def test_the_lqg_loop_on_the_enhanced_design_is_stable_at_rest_and_adds_its_stat
     assert certificate.stable and certificate.equilibrium_residual < 1e-6
     s = certificate.continuous[np.abs(np.abs(certificate.eigenvalues) - 1.0) > 3e-5]
     assert np.max(s.real) < -0.1  # measured −0.35 ± 1.08j s⁻¹
+
+
+def test_the_lqg_controller_reading_only_the_sensors_holds_the_standing_robot(sensed):
+    """lqg.simulate_output_feedback on the nonlinear plant with the quantised encoders: standing, its currents stay
+    within 1e-3 A of the equilibrium's (measured 8e-5 A over 1 s), so the estimator tracks the plant it reads."""
+    system, Cy, wheel, _, model = sensed
+    lqg = output_feedback_cost(system, Cy, noise_variances(), (1.0, 0.0), 1e-8, LIMITS, wheel)
+    log = simulate_output_feedback(model, lqg, sliding(NOMINAL), Terrain([(-1.0, 2.0, 0.01)]), 0.0, 0.3)
+    assert np.abs(log["currents"] - model.currents).max() < 1e-3
