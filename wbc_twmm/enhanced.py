@@ -19,6 +19,10 @@ that the paper's controller lacks, both measured (``docs/enhanced.md``):
   are the motor rates less the deflection's pseudo-derivative at ``deflection_rate_cutoff``. ``False`` (default):
   the static deflection τint/K only, as the paper's controller.
 
+- ``lqg``: an LQG loop on top (:func:`enhanced_loop`, :mod:`wbc_twmm.lqg`): arm currents from the LQ gain on the
+  closed loop of the plant and this controller, on a Kalman filter of the plant fed by the sensors and the
+  currents applied. Off by default: on the robot it changed the first plate's z by −2% (``docs/enhanced.md``).
+
 What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 8 rad/s
 (``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of
 :mod:`wbc_twmm.bound`) and K_r per joint from eq 20. The numbers, and why the structural options are off by default
