@@ -7,7 +7,7 @@
 :func:`~wbc_twmm.certificate.closed_loop_eigenvalues` run it as they run the paper's controller. It is built from
 the same public pieces (observers, :class:`~wbc_twmm.tasks.CoMTask`, :class:`~wbc_twmm.tasks.ResonanceRatioTask`,
 :class:`~wbc_twmm.stack.TaskStack`, :class:`~wbc_twmm.balance.WheelStabiliser`), and has two structural options
-that the paper's controller lacks, both measured (``docs/enhanced.md``):
+that the paper's controller lacks, and an output-feedback loop, all measured (``docs/enhanced.md``):
 
 - ``cog_joints="arm"``: the COG task (eq 33) solved over the arm joints alone. The paper's stack (eq 31) solves it
   over (θ̈0..θ̈3), but θ̈0's row is never realised (the body is passive) and with W = the mass-matrix diagonal most
@@ -18,7 +18,6 @@ that the paper's controller lacks, both measured (``docs/enhanced.md``):
   of the whole spring torque (eq 24-25), so that the COG task tracks the link-side COG (issue item 1); their rates
   are the motor rates less the deflection's pseudo-derivative at ``deflection_rate_cutoff``. ``False`` (default):
   the static deflection τint/K only, as the paper's controller.
-
 - ``lqg``: an LQG loop on top (:func:`enhanced_loop`, :mod:`wbc_twmm.lqg`): arm currents from the LQ gain on the
   closed loop of the plant and this controller, on a Kalman filter of the plant fed by the sensors and the
   currents applied. Off by default: on the robot it changed the first plate's z by −2% (``docs/enhanced.md``).
