@@ -101,8 +101,9 @@ def _low_rank_inverse_if_above(gram: np.ndarray, eps2: float) -> np.ndarray | No
     m = gram.shape[0]
     diag = gram.diagonal().copy()
     top = max(float(diag.max()), 1.0)
-    if eps2 < RANK_TOLERANCE * max(float(np.trace(gram)), 1.0):
-        return None
+    trace = float(np.trace(gram))
+    if not math.isfinite(trace) or eps2 < RANK_TOLERANCE * max(trace, 1.0):
+        return None  # (a non-finite gram goes to the eigenvalue path as before)
     low = np.zeros((m, m))
     free = np.ones(m, dtype=bool)
     tol = RANK_TOLERANCE * top / m
