@@ -178,14 +178,17 @@ def _lift_problem(icub, solver):
     return Configuration(model, q, v), stack, foot, soles
 
 
-@pytest.mark.skipif("quadprog" not in installed_solvers(), reason="quadprog not installed")
-def test_strict_priority_beside_a_binding_cone_is_not_biased_by_the_tie_break(icub):
-    """The foot primary kept a 2.3e-8 m/s² bias (∝ the tie-break ρ) when the standing sole's cone bound the COM.
+@pytest.mark.parametrize("solver", ["proxqp", "quadprog"])
+def test_strict_priority_beside_a_binding_cone_is_not_biased_by_the_tie_break(icub, solver):
+    """The foot primary kept a 2.3e-8 m/s² bias (∝ the tie-break ρ) when the standing sole's cone bound the COM, and
+    3.4e-8 m/s² with proxqp after the proximal steps (its 1e-10 tolerance); now 8e-13 (proxqp) and 3e-13 (quadprog).
 
     Recomputed with pin.forwardKinematics(q, v, q̈): the foot's spatial acceleration meets its PD request, the
     standing sole does not accelerate, and the COM (second level) loses to the cone, as the status says.
     """
-    config, stack, foot, soles = _lift_problem(icub, "quadprog")
+    if solver not in installed_solvers():
+        pytest.skip(f"{solver} not installed")
+    config, stack, foot, soles = _lift_problem(icub, solver)
     soles[1].deactivate()
     sol = stack.solve(config)
     model, data = icub.model, icub.model.createData()
@@ -248,3 +251,41 @@ def test_standing_with_no_bound_binding_meets_the_priorities_exactly(icub):
     # changes the summation order (the shortcut's test then also decides differently; proxqp's own tolerance is 1e-8)
     assert res_exact < 1e-10
     assert np.abs(exact - solver).max() < 1e-6
+
+
+@pytest.mark.parametrize("method", ["nullspace", "paper", "qp", "qp-paper", "qp-weighted"])
+def test_a_target_no_joint_can_reach_is_degraded_and_bounded_on_every_method(method):
+    """kinova's COM (3 rows) moved by two joints only, 0.5 m away: no q̈ meets it at any tick (rank ≤ 2 < 3).
+
+    Every method said "all levels solved" but the weighted QP, which said nothing either (the zero singular value
+    is a dropped direction, not a damped one). 1000 ticks at 1 kHz: never a NaN, every tick degraded with its true
+    reason ("unreachable": the level alone cannot be met either, rechecked by least squares; or, for the
+    hierarchies, "damped" on the ticks where the other singular values fall below ε), and ‖q̈‖ within the
+    bound of docs/tasks.md ("Robust solves") for one level: c·min(‖b‖/ε, max_step), c = 1.155 analytic, 3.16 for a
+    damped QP level, ε/(2λ) = 1 for "qp-weighted". The COM error recomputed with pin.centerOfMass stays large.
+    """
+    robot = load_example_robot("kinova")
+    model = robot.model
+    joints = robot.actuated_joints[1:3]
+    q, v = robot.q0.copy(), np.zeros(model.nv)
+    data = model.createData()
+    com = CoMTask(model, kp=100.0, kd=20.0)
+    target = pin.centerOfMass(model, data, q) + [0.3, -0.2, 0.35]
+    com.set_target(target)
+    stack = TaskStack(model, [com], method=method, joints=joints, qp_shortcut=False)
+    config = Configuration(model, q, v)
+    c = {"qp": 3.16, "qp-paper": 3.16, "qp-weighted": 1.0}.get(method, 1.155)
+    worst = 0.0
+    for _ in range(1000):
+        sol = stack.solve(config)
+        assert np.all(np.isfinite(sol.qdd))
+        assert sol.status is Status.DEGRADED, sol.message
+        assert "'com' unreachable" in sol.message or (method != "qp-weighted" and "damped" in sol.message), sol.message
+        b = com.acceleration - com.drift if stack.drift else com.acceleration
+        bound = c * min(np.linalg.norm(b) / stack.threshold, stack.max_step)
+        worst = max(worst, np.linalg.norm(sol.qdd_joints) / bound)
+        v = v + 1e-3 * sol.qdd
+        q = pin.integrate(model, q, 1e-3 * v)
+        config.update(q, v)
+    assert worst <= 1.0 + 1e-9, worst
+    assert np.linalg.norm(pin.centerOfMass(model, data, q) - target) > 0.1

@@ -380,6 +380,7 @@ class TaskStack:
         self._cols = self.joints.index_v
         self._qp_shortcut = bool(qp_shortcut)  # return the analytic solution when it is the QP's optimum
         self._fast = self._fast_plan()
+        self._tick_hard: _Hard | None = None  # the QP constraints of the last general-path QP solve
 
     def _setup_contacts(self, model: pin.Model, contacts: Sequence[Contact], dynamics: Dynamics | None) -> None:
         """Validate the contacts and allocate their force variables once (all of them, active or not)."""
@@ -464,6 +465,8 @@ class TaskStack:
         damped = [lv.name for lv in self._analytic_levels() if lv.damped]
         if damped:
             notes.append(f"damped near a singularity on {damped}")
+        if self.method not in _PAPER_METHODS or len(self.levels) == 1:  # eq 31 adds lower references unprojected
+            self._note_unmet_primary(x, notes)
         qdd[cols] = x
         tau = None
         if dyn is not None:
@@ -760,7 +763,7 @@ class TaskStack:
             relaxed = bounds[2]
             names = [self._coordinate_name(i) for i in np.flatnonzero(relaxed)]
             notes.append(f"position/velocity limits unreachable within the acceleration bounds on {names}")
-        hard = self._hard(dyn, bounds, qdd)
+        hard = self._tick_hard = self._hard(dyn, bounds, qdd)
         if self.method == "qp-weighted":
             w_half = np.sqrt(self._w_inv)
             for level in self.levels:  # near a singularity (σ < ε) the damping shapes the answer: say where
@@ -780,7 +783,6 @@ class TaskStack:
                 z, backup = rescued
                 notes.append(f"the weighted QP ended with {name}; solved again by {backup}")
             self._note_active_bounds(z, hard, None, notes, lam)
-            self._note_unmet_primary(z[: self.n], hard, notes)
             return z[: self.n], z[self.n :] * self._force_unit, Status.SOLVED
         if self.method == "qp-paper":
             return self._qp_paper(dyn, hard, notes)
@@ -963,23 +965,38 @@ class TaskStack:
         elif weighted:
             notes.append(f"damped (λ = {lam:.3g}, the request exceeds ε·max_step or σ is small): " + ", ".join(lost))
 
-    def _note_unmet_primary(self, x: np.ndarray, hard: _Hard, notes: list[str]) -> None:
-        """"qp-weighted": say why the first level is not met when its residual exceeds 1e-6·(1 + max|ẍ_des|).
+    def _note_unmet_primary(self, x: np.ndarray, notes: list[str]) -> None:
+        """Say why the first level is not met when its residual exceeds 1e-6·(1 + max|ẍ_des|) (general path).
 
-        The reason is true by construction: "unreachable" when the level alone (undamped least squares under the
-        equalities every level keeps, no bounds) cannot be met either, else "traded off" against the lower levels
-        by the weights (with the bounds or the damping, named in their own notes, as possible further causes).
+        The reason is true by construction: "unreachable" when the level alone (undamped least squares over the
+        joints it may move, under the equalities every level keeps, no bounds) cannot be met either (its rows have
+        no q̈ at this tick: fewer movable joints than rows, a singular pose); for "qp-weighted" else "traded off by
+        the weights"; for the hierarchies nothing more when the damping or a bound already explains it.
         """
         first = self.levels[0]
         residual = first.residual(x)
         tol = 1e-6 * (1.0 + float(np.abs(first.b / first.scale).max()))
-        if residual <= tol:
+        weighted = self.method == "qp-weighted"
+        if residual <= tol or (not weighted and any("damped" in n or "bounds" in n for n in notes)):
             return
-        best = first.residual(self._weighted_reference(first.A, first.b, hard))
+        best = first.residual(self._primary_optimum())
         if best > tol:
             notes.append(f"{first.name!r} unreachable: residual {residual:.3g} (at best {best:.3g} without bounds)")
-        else:
+        elif weighted:
             notes.append(f"{first.name!r} not met (residual {residual:.3g}): traded off by the weights")
+        else:
+            notes.append(f"{first.name!r} not met: residual {residual:.3g} (reachable to {best:.3g})")
+
+    def _primary_optimum(self) -> np.ndarray:
+        """q̈ of the undamped least squares of the first level alone, under this tick's hard equalities, no bounds."""
+        first = self.levels[0]
+        A = first.A * first.mask if len(first.excluded) else first.A
+        if self.method not in ("nullspace", "paper"):
+            return self._weighted_reference(A, first.b, self._tick_hard)
+        if self._contact_level is None:
+            return np.linalg.lstsq(A, first.b, rcond=None)[0]
+        z0, Z = eliminate(self._contact_level.A, self._contact_level.b, self.n)
+        return z0 + Z @ np.linalg.lstsq(A @ Z, first.b - A @ z0, rcond=None)[0]
 
     def _weighted_reference(self, A: np.ndarray, b: np.ndarray, hard: _Hard) -> np.ndarray:
         """q̈ of the undamped least squares min ‖A·q̈ − b‖ under the equalities every level keeps, without bounds.
