@@ -7,6 +7,10 @@ Problems (each tick: a new state from a slow trajectory, ``Configuration.update`
 - ``talos standing``: two sole contacts + COM + posture + torque limits, dynamic QP (``method="qp"`` with
   ``Dynamics`` and ``PlaneContact``), when the contacts exist in :mod:`wbc_twmm.tasks.contacts`.
 
+The two COM + posture problems run ``TaskStack``'s compiled fast path (``tasks._kernels.hierarchy_solve``: the
+3-row COM by Cholesky; on solo12 the posture over the 12 actuated joints as a projected second level); the
+standing humanoid runs the general path (its contacts first in the analytic hierarchy) and the QP levels.
+
 pink's ``solve_ik`` (velocity IK, proxqp) is timed on the same robot with the same COM and posture targets, and
 ``pin.aba`` on the same model and states: rounds of the three are interleaved (ours, pink, aba, ours, ...), each
 figure is the best round median, so a change of machine speed hits all three alike. pink is a test extra only.
