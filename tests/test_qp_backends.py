@@ -13,7 +13,7 @@ from wbc_twmm.stack import Status, TaskStack
 from wbc_twmm.tasks import CoMTask, Configuration, Dynamics, JointLimits, PostureTask, load_example_robot
 from wbc_twmm.tasks.contacts import PlaneContact, PointContact
 from wbc_twmm.tasks.qp import WarmQP, polish, reduce_problem
-from wbc_twmm.tasks.solvers import installed_solvers
+from wbc_twmm.tasks.solvers import installed_solvers, make_qp
 
 BACKENDS = [s for s in ("proxqp", "quadprog", "daqp", "osqp") if s in installed_solvers()]
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning", "ignore::PendingDeprecationWarning")  # OSQP's
@@ -116,9 +116,10 @@ def test_humanoid_on_two_soles_with_bounds_binding_backends_agree_and_priority_h
 
     Recomputed with Pinocchio: the COM acceleration (pin.centerOfMass(q, v, q̈)) is the same with and without the
     posture below it, to 1e-8 m/s², on every back-end (strict priority while bounds bind: the COM loses to them); the
-    soles do not accelerate; the torques hold their bounds. proxqp and quadprog agree on q̈ to 1e-6 (measured
-    6e-11 rad/s²); daqp fails the posture level (it calls it infeasible) and says so. OSQP is left out: it reaches
-    its iteration limit (50 000) at level 1 here, 4-8 s, and says so.
+    soles do not accelerate; the torques hold their bounds. proxqp, quadprog and daqp agree on q̈ to 1e-6 (measured:
+    bit for bit, the polish lands each on the same certified face; quadprog and daqp failed the posture level
+    before the reduction, 4.4 rad/s² apart); a back-end that fails says so. OSQP is left out: it reaches its
+    iteration limit (50 000) at level 1 here, 4-8 s, and says so.
     """
     model, data = talos.model, talos.model.createData()
     alone = {}
@@ -174,6 +175,39 @@ def test_polish_lands_an_inexact_answer_on_the_exact_face_optimum():
     np.testing.assert_allclose(x, exact, atol=1e-13)
     x, ok, _ = WarmQP(1e-4, 1000).solve(H, g, A, b, C, lo, hi, None, None)
     assert ok and np.abs(x - exact).max() < 1e-13
+
+
+@pytest.mark.skipif("quadprog" not in installed_solvers(), reason="quadprog not installed")
+def test_reduced_and_polished_answers_are_quadprogs_on_the_full_problem():
+    """Random strictly convex QPs with equalities (some dependent), two-sided rows and bounds, some binding: every
+    back-end's answer (reduced, polished) is the one quadprog's own solve_qp gives on the full problem (the
+    equalities as its first rows), to 1e-9."""
+    import quadprog
+
+    rng = np.random.default_rng(7)
+    binding = 0
+    for _ in range(20):
+        n = 8
+        M = rng.normal(size=(n, n))
+        H, g = M @ M.T + 0.1 * np.eye(n), rng.normal(size=n)
+        feasible = rng.uniform(-0.1, 0.1, n)  # a point inside every row
+        A = rng.normal(size=(2, n))
+        A = np.vstack([A, A[0] + A[1]])  # a dependent row, consistent right-hand side
+        b = A @ feasible
+        C = rng.normal(size=(5, n))
+        lo, hi = C @ feasible - rng.uniform(0.0, 0.3, 5), C @ feasible + rng.uniform(0.0, 0.3, 5)
+        lb, ub = -np.full(n, 0.4), np.full(n, 0.4)
+        G = np.vstack([A[:2], C, -C, np.eye(n), -np.eye(n)])  # quadprog: Gᵀx ≥ h, the first meq rows equal
+        h = np.concatenate([b[:2], lo, -hi, lb, -ub])
+        expected = quadprog.solve_qp(H, -g, G.T, h, 2)[0]
+        binding += bool(np.any(np.abs(G[2:] @ expected - h[2:]) < 1e-9))
+        for solver in BACKENDS:
+            if solver == "osqp":
+                continue  # ADMM at this size is not the point here
+            x, ok, name = make_qp(solver, 1e-10, 1000).solve(H, g, A, b, C, lo, hi, lb, ub)
+            assert ok, name
+            np.testing.assert_allclose(x, expected, atol=1e-9, err_msg=solver)
+    assert binding >= 10  # most of the problems have a row or a bound at zero slack
 
 
 def test_unknown_solver_lists_the_installed_ones(ur5):

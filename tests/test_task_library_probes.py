@@ -257,12 +257,13 @@ def test_standing_with_no_bound_binding_meets_the_priorities_exactly(icub):
 def test_a_target_no_joint_can_reach_is_degraded_and_bounded_on_every_method(method):
     """kinova's COM (3 rows) moved by two joints only, 0.5 m away: no q̈ meets it at any tick (rank ≤ 2 < 3).
 
-    Every method said "all levels solved" but the weighted QP, which said nothing either (the zero singular value
-    is a dropped direction, not a damped one). 1000 ticks at 1 kHz: never a NaN, every tick degraded with its true
-    reason ("unreachable": the level alone cannot be met either, rechecked by least squares; or, for the
-    hierarchies, "damped" on the ticks where the other singular values fall below ε), and ‖q̈‖ within the
-    bound of docs/tasks.md ("Robust solves") for one level: c·min(‖b‖/ε, max_step), c = 1.155 analytic, 3.16 for a
-    damped QP level, ε/(2λ) = 1 for "qp-weighted". The COM error recomputed with pin.centerOfMass stays large.
+    Every method said "all levels solved" (the zero singular value is a dropped direction, not a damped one, and the
+    weighted QP met its least squares). 400 ticks at 1 kHz (the Panda's 5000-tick run is in test_stack):
+    never a NaN, every tick degraded with its true reason ("unreachable": the level alone cannot be met either,
+    rechecked by least squares; or, for the hierarchies, "damped" on the ticks where the other singular values
+    fall below ε), and ‖q̈‖ within the bound of docs/tasks.md ("Robust solves") for one level:
+    c·min(‖b‖/ε, max_step), c = 1.155 analytic, 3.16 for a damped QP level, ε/(2λ) = 1 for "qp-weighted". The COM
+    error recomputed with pin.centerOfMass stays large.
     """
     robot = load_example_robot("kinova")
     model = robot.model
@@ -276,7 +277,7 @@ def test_a_target_no_joint_can_reach_is_degraded_and_bounded_on_every_method(met
     config = Configuration(model, q, v)
     c = {"qp": 3.16, "qp-paper": 3.16, "qp-weighted": 1.0}.get(method, 1.155)
     worst = 0.0
-    for _ in range(1000):
+    for _ in range(400):
         sol = stack.solve(config)
         assert np.all(np.isfinite(sol.qdd))
         assert sol.status is Status.DEGRADED, sol.message
