@@ -20,7 +20,8 @@ that the paper's controller lacks, and an output-feedback loop, all measured (``
   the static deflection τint/K only, as the paper's controller.
 - ``lqg``: an LQG loop on top (:func:`enhanced_loop`, :mod:`wbc_twmm.lqg`): arm currents from the LQ gain on the
   closed loop of the plant and this controller, on a Kalman filter of the plant fed by the sensors and the
-  currents applied. Off by default: on the robot it changed the first plate's z by −2% (``docs/enhanced.md``).
+  currents applied. Off by default: on the robot it lowers z by 1-3% and arrives a second later
+  (``docs/enhanced.md``).
 
 What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 8 rad/s
 (``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of
