@@ -259,29 +259,34 @@ def block(name: str) -> slice:
 
 
 # Each kernel is compiled once, eagerly, for the argument types WholeBodyController passes (flat C arrays, float
-# scalars); ``nle`` and ``drift``, read only here, may be any 1-D float array (the null-space method passes a strided
-# view): one specialisation each.
+# scalars); the readings, ``nle`` and ``drift``, read only here, may be any 1-D float array (a measurement's arrays
+# may be strided or read-only; the null-space method passes a strided view): one specialisation each.
 _VEC, _MAT, _INDEX = float64[::1], float64[:, ::1], int64[::1]
 _ANY = types.Array(float64, 1, "A", readonly=True)
 
 
-@njit(int64(float64, _VEC, float64, float64, float64, _VEC, float64, _VEC, _INDEX, _VEC, _VEC, _VEC, _VEC), cache=True)
+@njit(int64(float64, _ANY, float64, float64, float64, _ANY, float64, _VEC, _INDEX, _VEC, _VEC, _VEC, _VEC), cache=True)
 def front(t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_current, B, ix, q, v, dog, limits):
-    """Step 1 of the tick; returns 0, or the channel code of a non-finite or stale reading (see ``watch``)."""
+    """Step 1 of the tick; returns 0, or the channel code of a non-finite or stale reading (see ``watch``).
+
+    ``motors`` and ``currents`` may be any 1-D float arrays of 3 (strided, read-only): they are copied into B,
+    whose blocks the kernels below read (one compiled specialisation of each).
+    """
     check = t + wheel_angle + body_angle_reading + gyro + wheel_current
     for i in range(3):
         check += motors[i] + currents[i]
     if not math.isfinite(check):
         return -1
+    for i in range(3):  # this tick's readings (only this tick's kernels read them: a fault leaves them unused)
+        B[ANGLES + i] = motors[i]
+        B[CURRENTS + i] = currents[i]
+    B[WHEEL_CURRENT] = wheel_current
+    motors, currents = B[ANGLES : ANGLES + 3], B[CURRENTS : CURRENTS + 3]
     started = B[S_STARTED] != 0.0
     expected = B[EXPECTED : EXPECTED + 15]
     fault = watch(dog, limits, t, motors, wheel_angle, body_angle_reading, gyro, currents, wheel_current, expected)
     if fault != 0:
         return fault
-    for i in range(3):
-        B[ANGLES + i] = motors[i]
-        B[CURRENTS + i] = currents[i]
-    B[WHEEL_CURRENT] = wheel_current
     x_cmd, v_cmd, acc, jerk = 0.0, 0.0, 0.0, 0.0
     if B[HAS_DRIVE] != 0.0:
         x_cmd, v_cmd, acc, jerk = drive_sample(B[DRIVE], B[DRIVE + 1], B[DRIVE + 2], t)
