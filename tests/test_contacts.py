@@ -110,7 +110,7 @@ def test_soles_hold_and_forces_balance_the_floating_base(romeo, method):
     if method in ("qp", "qp-weighted"):
         weight = pin.computeTotalMass(model) * 9.81
         for c in soles:
-            assert cone_violation(c, sol.contact_variables[c.name]) < 1e-9 * weight
+            assert cone_violation(c, sol.contact_variables[c.name]) < 1e-9  # N (the polish: exact face optimum)
             wrench = sol.forces[c.name]
             np.testing.assert_allclose(wrench, c.generator @ sol.contact_variables[c.name], atol=1e-12)
             if wrench[2] > 1e-6 * weight:
@@ -195,12 +195,11 @@ def test_quadruped_point_contacts_with_an_eight_facet_cone(solo):
     dyn = Dynamics(actuated=solo.actuated_joints, tau_max=2.5, passive=("root_joint",))
     sol = TaskStack(model, [com, posture], method="qp", dynamics=dyn, contacts=feet).solve(config)
     assert sol.status is not Status.INFEASIBLE, sol.message
-    weight = pin.computeTotalMass(model) * 9.81  # the QP's force unit: its tolerance is absolute in it
     for c in feet:
         np.testing.assert_allclose(contact_acceleration(model, q, v, sol.qdd, c), 0.0, atol=1e-6)
         f = sol.forces[c.name]
-        assert cone_violation(c, f) < 1e-9 * weight
-        assert 1.0 - 1e-9 * weight <= f[2] <= 30.0 + 1e-9 * weight
+        assert cone_violation(c, f) < 1e-9  # N
+        assert 1.0 - 1e-9 <= f[2] <= 30.0 + 1e-9
         world = sol.forces_world[c.name]  # normal +z: the same vertical part and the same length
         assert world[2] == pytest.approx(f[2], abs=1e-12) and np.linalg.norm(world) == pytest.approx(np.linalg.norm(f))
     assert np.abs(dynamics_gap(model, q, v, sol, feet)).max() < 1e-6
