@@ -153,6 +153,14 @@ def reduce_problem(H, g, A, b, C, l, u, lb, ub, x0: np.ndarray | None = None) ->
             inconsistent = bool(np.abs(E @ start - e).max() > _CONSISTENT * (1.0 + np.abs(e).max()))
     else:
         start, Z = (np.zeros(n) if x0 is None else x0), np.eye(n)
+    if eq_rows:
+        P = Z.T @ (H @ Z)
+        P, q = 0.5 * (P + P.T), Z.T @ (H @ start + g)
+    else:
+        P, q = 0.5 * (H + H.T), H @ start + g
+    if (C_keep is None or not len(C_keep)) and not len(box):
+        empty = np.zeros(0)
+        return Reduced(start, Z, P, q, np.zeros((0, Z.shape[1])), empty, empty, inconsistent)
     G_rows, lo, hi = [], [], []
     if C_keep is not None and len(C_keep):
         G_rows.append(C_keep @ Z)
@@ -178,9 +186,7 @@ def reduce_problem(H, g, A, b, C, l, u, lb, ub, x0: np.ndarray | None = None) ->
     G, lo_all, hi_all = G / norms[:, None], lo_all / norms, hi_all / norms
     if x0 is not None:
         lo_all, hi_all = np.minimum(lo_all, 0.0), np.maximum(hi_all, 0.0)
-    HZ = H @ Z
-    P = Z.T @ HZ
-    return Reduced(start, Z, 0.5 * (P + P.T), Z.T @ (H @ start + g), G, lo_all, hi_all, inconsistent)
+    return Reduced(start, Z, P, q, G, lo_all, hi_all, inconsistent)
 
 
 def _face_solve(red: Reduced, rows: np.ndarray, values: np.ndarray) -> np.ndarray | None:
