@@ -199,26 +199,44 @@ def hierarchy_solve(A, b, w_inv, sel, scale, acc, mode, threshold, max_step, x):
         return False
     if mode == 0:
         return True
-    rows = np.empty((k, n))  # S·P = S − (S·J⁺)·J, row i of S·J⁺ being W⁻¹_cc·A[:, c]ᵀ·G⁻¹ (c = sel[i])
-    rhs = np.empty(k)  # b₂ − S·x₁
-    u = np.empty(m)
+    # The projected level's gram S·P·W⁻¹·Pᵀ·Sᵀ = S·(W⁻¹ − J⁺·J·W⁻¹)·Sᵀ (P is W-orthogonal), entry (i, l):
+    # s_i·s_l·(W⁻¹_cc·δ_il − (J·W⁻¹)[:, c_i]·U[:, l]) with U = G⁻¹·(J·W⁻¹)[:, sel] (c_i = sel[i], s = scale).
+    jw = np.empty((m, k))
+    u = np.empty((m, k))
+    col = np.empty(m)
     for i in range(k):
         c = sel[i]
         for r in range(m):
-            u[r] = A[r, c] * w_inv[c]
-        _cho_solve(low, u)
-        for j in range(n):
+            jw[r, i] = A[r, c] * w_inv[c]
+            col[r] = jw[r, i]
+        _cho_solve(low, col)
+        for r in range(m):
+            u[r, i] = col[r]
+    gram = np.empty((k, k))
+    rhs = np.empty(k)  # b₂ − S·x₁
+    for i in range(k):
+        for j in range(i + 1):
             s = 0.0
             for r in range(m):
-                s += u[r] * A[r, j]
-            rows[i, j] = -scale[i] * s
-        rows[i, c] += scale[i]
-        rhs[i] = scale[i] * acc[i] - scale[i] * x[c]
-    x1 = x.copy()
-    if not _pinv_solve(rows, w_inv, rhs, _eps2(rhs, threshold, max_step), low, x):
+                s += jw[r, i] * u[r, j]
+            gram[i, j] = scale[i] * scale[j] * ((w_inv[sel[i]] if i == j else 0.0) - s)
+        rhs[i] = scale[i] * acc[i] - scale[i] * x[sel[i]]
+    if not _factor_above(gram, _eps2(rhs, threshold, max_step), low):
         return False
+    _cho_solve(low, rhs)
+    # The step W⁻¹·Pᵀ·Sᵀ·y = P·W⁻¹·Sᵀ·y (y = G₂⁻¹·r₂): z = W⁻¹·Sᵀ·y less W⁻¹·Jᵀ·(G⁻¹·J·z), G⁻¹·J·z = U·(s∘y).
+    back = np.zeros(m)
+    for i in range(k):
+        c = sel[i]
+        y = scale[i] * rhs[i]
+        x[c] += w_inv[c] * y
+        for r in range(m):
+            back[r] += u[r, i] * y
     for j in range(n):
-        x[j] += x1[j]
+        s = 0.0
+        for r in range(m):
+            s += A[r, j] * back[r]
+        x[j] -= w_inv[j] * s
     return True
 
 
@@ -236,20 +254,39 @@ def _eps2(r, threshold, max_step):
 def _pinv_solve(A, w_inv, t, eps2, low, x):
     """Write W⁻¹Aᵀ(AW⁻¹Aᵀ)⁻¹·t into x if every eigenvalue of the gram G = AW⁻¹Aᵀ exceeds ε², else return False.
 
-    The test is ``weighted_pinv``'s for an undamped inverse: a Cholesky factorisation of G − ε²·I exists, and ε²
-    is at least the rank tolerance times max(trace G, 1). On success ``low`` holds G's Cholesky factor (leading
-    m×m block) and ``t`` is overwritten by G⁻¹·t; on failure ``x`` is untouched.
+    The test is :func:`_factor_above`'s. On success ``low`` holds G's Cholesky factor (leading m×m block) and ``t``
+    is overwritten by G⁻¹·t; on failure ``x`` is untouched.
     """
     m, n = A.shape
     gram = np.empty((m, m))
-    trace = 0.0
     for r in range(m):
         for c in range(r + 1):
             s = 0.0
             for j in range(n):
                 s += A[r, j] * w_inv[j] * A[c, j]
             gram[r, c] = s
-        trace += gram[r, r]
+    if not _factor_above(gram, eps2, low):
+        return False
+    _cho_solve(low, t)
+    for j in range(n):
+        s = 0.0
+        for r in range(m):
+            s += A[r, j] * t[r]
+        x[j] = w_inv[j] * s
+    return True
+
+
+@njit(cache=True)
+def _factor_above(gram, eps2, low):
+    """G's lower Cholesky factor into ``low``'s leading block if every eigenvalue of G exceeds ε², else False.
+
+    ``weighted_pinv``'s test for an undamped inverse: a Cholesky factorisation of G − ε²·I exists, and ε² is at
+    least the rank tolerance times max(trace G, 1). Only the lower triangle of ``gram`` is read.
+    """
+    m = gram.shape[0]
+    trace = 0.0
+    for i in range(m):
+        trace += gram[i, i]
     if eps2 < RANK_TOLERANCE * max(trace, 1.0):
         return False
     for shift in (eps2, 0.0):  # the test, then the factor used
@@ -264,12 +301,6 @@ def _pinv_solve(A, w_inv, t, eps2, low, x):
                     low[i, i] = math.sqrt(s)
                 else:
                     return False
-    _cho_solve(low, t)
-    for j in range(n):
-        s = 0.0
-        for r in range(m):
-            s += A[r, j] * t[r]
-        x[j] = w_inv[j] * s
     return True
 
 
