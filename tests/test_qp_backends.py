@@ -153,6 +153,43 @@ def test_humanoid_on_two_soles_with_bounds_binding_backends_agree_and_priority_h
         np.testing.assert_allclose(qdd, answers["proxqp"], atol=1e-6, err_msg=solver)
 
 
+def test_quadruped_with_torques_and_cones_binding_backends_agree_and_priority_holds():
+    """anymal (not used while developing the reduction) on four point feet, a random velocity, torques capped at 25 %:
+    a knee torque and the cones bind. proxqp, quadprog and daqp agree on q̈ to 1e-6 (measured: bit for bit), and the
+    COM acceleration recomputed with pin.centerOfMass is the same with and without the posture below it, to 1e-8
+    (measured 7e-16 m/s²), though the bounds keep it 14 m/s² from its request."""
+    robot = load_example_robot("anymal")
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(5)
+    q, v = robot.q0.copy(), 0.2 * rng.standard_normal(model.nv)
+    answers, alone = {}, {}
+    for solver in [s for s in BACKENDS if s != "osqp"]:
+        for with_posture in (False, True):
+            com = CoMTask(model, kp=150.0, kd=20.0)
+            com.set_target(pin.centerOfMass(model, data, q) + [0.06, 0.04, -0.05])
+            posture = PostureTask(model, kp=10.0, kd=5.0)
+            posture.set_target(q[7:] + 0.4)
+            feet = [PointContact(model, f, mu=0.4, facets=4) for f in ("LF_FOOT", "LH_FOOT", "RF_FOOT", "RH_FOOT")]
+            tau_max = 0.25 * model.effortLimit[6:]
+            dyn = Dynamics(actuated=robot.actuated_joints, tau_max=tau_max, passive=("root_joint",))
+            levels = [com, posture] if with_posture else [com]
+            limits = JointLimits.from_model(model)
+            stack = TaskStack(model, levels, method="qp", dynamics=dyn, contacts=feet, limits=limits, solver=solver)
+            sol = stack.solve(Configuration(model, q, v))
+            assert sol.status is Status.DEGRADED and "torque bounds" in sol.message, (solver, sol.message)
+            assert np.all(np.abs(sol.tau) <= tau_max + 1e-9), solver
+            pin.centerOfMass(model, data, q, v, sol.qdd)
+            if with_posture:
+                answers[solver] = sol.qdd
+                np.testing.assert_allclose(data.acom[0], alone[solver], atol=1e-8, err_msg=solver)
+            else:
+                alone[solver] = data.acom[0].copy()
+                assert np.linalg.norm(data.acom[0] - com.acceleration) > 1.0  # the bounds bind on the primary
+    assert {"proxqp", "quadprog", "daqp"} <= set(answers)
+    for solver, qdd in answers.items():
+        np.testing.assert_allclose(qdd, answers["proxqp"], atol=1e-6, err_msg=solver)
+
+
 def test_polish_lands_an_inexact_answer_on_the_exact_face_optimum():
     """A loose proxqp answer (eps_abs 1e-4) is polished to the closed-form optimum of a QP with one binding row.
 
