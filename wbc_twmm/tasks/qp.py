@@ -50,9 +50,12 @@ _FEASIBLE = 1e-9
 _SLAB = 1e-10
 """Relative widening of the rows for a second core solve when the first fails (the polish then uses the exact rows)."""
 
-_MAX_ITER_IN = 100
+_MAX_ITER_IN = 10
 """proxsuite's inner iterations per outer one (1500 by default: solo12's degenerate posture level ran 886 979 in all
 for 73 s within ``max_iter`` = 1000 outer ones)."""
+
+_SHORT_ITER = 30
+"""proxsuite's first, short budget of outer iterations per form (see :meth:`WarmQP._attempts`)."""
 
 _POLISH_STEPS = 8
 """At most this many active-set corrections per polish."""
@@ -388,12 +391,22 @@ class WarmQP(Backend):
         return self._proxqp(red, guess, equilibrate=True)
 
     def _attempts(self, red: Reduced, guess: np.ndarray):
-        """With proxsuite's Ruiz equilibration, then without it (see the class docstring)."""
-        yield self._proxqp(red, guess, equilibrate=True)
-        y, ok, name = self._proxqp(red, guess, equilibrate=False)
-        yield y, ok, name + " (without equilibration)"
+        """With proxsuite's Ruiz equilibration, then without it (see the class docstring); a short budget first.
 
-    def _proxqp(self, red: Reduced, guess: np.ndarray, equilibrate: bool) -> tuple[np.ndarray, bool, str]:
+        The polish certifies an iterate proxqp has not finished with (solo12's posture level: certified after its
+        iteration limit, 77 860 iterations and 3.5 s in), so each form is first given ``_SHORT_ITER`` outer
+        iterations, and the full ``max_iter`` only when that iterate is not certified.
+        """
+        for budget in (min(_SHORT_ITER, self.max_iter), self.max_iter):
+            yield self._proxqp(red, guess, True, budget)
+            y, ok, name = self._proxqp(red, guess, False, budget)
+            yield y, ok, name + " (without equilibration)"
+            if budget == self.max_iter:
+                break
+
+    def _proxqp(
+        self, red: Reduced, guess: np.ndarray, equilibrate: bool, max_iter: int | None = None
+    ) -> tuple[np.ndarray, bool, str]:
         key = (len(red.q), len(red.lo), equilibrate)
         qp = self._qps.get(key)
         if qp is None:
@@ -401,7 +414,6 @@ class WarmQP(Backend):
             settings = qp.settings
             settings.eps_abs = self.eps_abs
             settings.eps_rel = 0.0
-            settings.max_iter = self.max_iter
             settings.max_iter_in = _MAX_ITER_IN
             settings.verbose = False
             settings.eps_primal_inf = 1e-9
@@ -411,6 +423,7 @@ class WarmQP(Backend):
             self._qps[key] = qp
         else:
             qp.update(red.P, red.q, None, None, red.G, red.lo, red.hi, None, None, equilibrate)
+        qp.settings.max_iter = self.max_iter if max_iter is None else max_iter
         qp.solve(guess, None, qp.results.z)
         info = qp.results.info
         self.iterations = info.iter
