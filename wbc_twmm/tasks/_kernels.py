@@ -179,9 +179,9 @@ def hierarchy_solve(A, b, w_inv, sel, scale, acc, mode, threshold, max_step, x):
     k = sel.shape[0]
     low = np.empty((max(m, k), max(m, k)))
     t = b.copy()
-    eps2 = _eps2(b, threshold, max_step)
-    if mode == 1 or mode == 2:
-        phi = np.empty(n)
+    reference = mode == 1 or mode == 2
+    phi = np.empty(n if reference else 0)
+    if reference:
         for i in range(k):
             phi[sel[i]] = acc[i]
         if mode == 2:
@@ -190,13 +190,12 @@ def hierarchy_solve(A, b, w_inv, sel, scale, acc, mode, threshold, max_step, x):
                 for j in range(n):
                     s += A[r, j] * phi[j]
                 t[r] -= s
-        if not _pinv_solve(A, w_inv, t, eps2, low, x):
-            return False
+    if not _pinv_solve(A, w_inv, t, _eps2(b, threshold, max_step), low, x):
+        return False
+    if reference:
         for j in range(n):
             x[j] += phi[j]
         return True
-    if not _pinv_solve(A, w_inv, t, eps2, low, x):
-        return False
     if mode == 0:
         return True
     # The projected level's gram S·P·W⁻¹·Pᵀ·Sᵀ = S·(W⁻¹ − J⁺·J·W⁻¹)·Sᵀ (P is W-orthogonal), entry (i, l):
@@ -240,7 +239,7 @@ def hierarchy_solve(A, b, w_inv, sel, scale, acc, mode, threshold, max_step, x):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # called by hierarchy_solve only: typed in it, not compiled alone
 def _eps2(r, threshold, max_step):
     """ε_k² of a level whose residual is r: ε_k = ε·max(1, ‖r‖/(ε·q̈_max)) (``TaskStack._pinv``)."""
     s = 0.0
@@ -250,7 +249,7 @@ def _eps2(r, threshold, max_step):
     return eps * eps
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # called by hierarchy_solve only: typed in it, not compiled alone
 def _pinv_solve(A, w_inv, t, eps2, low, x):
     """Write W⁻¹Aᵀ(AW⁻¹Aᵀ)⁻¹·t into x if every eigenvalue of the gram G = AW⁻¹Aᵀ exceeds ε², else return False.
 
