@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -153,30 +154,11 @@ class WholeBodyController:
         nominal = np.array([0.0, *p.nominal_arm_pose])
         self.arm_posture = nominal[1:] if arm_posture is None else np.asarray(arm_posture, dtype=float)
         self.cog_command = robot.cog(nominal) if cog_command is None else np.asarray(cog_command, dtype=float)
-        self._arm_inertia = np.array([a.rotor_inertia for a in p.arm])
-        self._arm_kt = np.array([a.torque_constant for a in p.arm])
-        self._stiffness = np.array([a.stiffness for a in p.arm])
-        self._arm_limit = np.array([a.current_limit for a in p.arm])
-        self._wheel_inertia = wheel_motor_inertia(robot, nominal) if wheel_inertia is None else wheel_inertia
-        self._wheel_kt = p.wheel_motor.torque_constant
-        self._wheel_limit = p.wheel_motor.current_limit
-        self._radius = robot.rolling_radius  # odometry x = r·θw at the loaded rolling radius (model.py)
-        self._arm_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=3)
-        self._wheel_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=1)  # the motor's own encoder
-        self._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
-        self._rtob = ReactionTorqueObserver.for_arm(p, g.rtob_cutoff, ts)
-        self._wheel_dob = DisturbanceObserver(self._wheel_inertia, self._wheel_kt, g.dob_cutoff, ts)
+        build_paper_loops(self, robot, nominal, wheel_inertia)
         self._attitude = (
             BodyAngleEstimator(g.body_angle_crossover, ts, gravity=p.gravity) if g.body_angle_crossover > 0.0 else None
         )
-        self._lean = cog_lean_per_acceleration(robot, nominal)
-        self._wheel = WheelStabiliser(
-            g, self._radius, interaction_coefficients(robot, nominal), self._lean / self.cog_command[1]
-        )
         model = robot.model
-        self._config = Configuration(model)
-        self._cog_task = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
-        self._cog_task.set_target(self.cog_command)
         self._rrc_task = ResonanceRatioTask(model, ARM_JOINTS, kpn=g.kpn, kvn=g.kvn, kr=g.kr, zero_joints=("body",))
         self._rrc_task.set_target(self.arm_posture)
         self._limits = JointLimits(qdd_max=np.full(4, np.inf)) if method == "qp" else None
@@ -460,3 +442,41 @@ def _sensor_floats(m: Measurement) -> tuple[list[float], list[float]]:
     """:func:`_sensor_arrays` as lists of Python floats (for controllers that tick on floats)."""
     motors, currents = _sensor_arrays(m)
     return motors.tolist(), currents.tolist()
+
+
+def build_paper_loops(controller: Any, robot: TwmmRobot, nominal: np.ndarray, wheel_inertia: float | None) -> None:
+    """Give ``controller`` the paper's loops on the nominal model, the part every controller here shares.
+
+    Sets the motors' nominal constants (rotor inertias, torque constants, stiffnesses, current limits of the arm;
+    the wheel motor's inertia, torque constant and limit; the loaded rolling radius), the pseudo-differentiators of
+    the arm and wheel encoders, the DOBs (eq 13) and RTOBs (eq 15-16), the wheel stabiliser (eq 38-40) and the COG
+    task (eq 32) with its target ``controller.cog_command``.
+
+    Args:
+        controller: the controller being built; its ``gains`` and ``cog_command`` are read.
+        robot: the nominal model.
+        nominal: the nominal configuration (θ0 = 0, the nominal arm pose) [rad].
+        wheel_inertia: the wheel loop's nominal inertia [kg·m²]; :func:`wbc_twmm.balance.wheel_motor_inertia` at
+            ``nominal`` if ``None``.
+    """
+    p, g = robot.params, controller.gains
+    ts = g.period
+    c = controller
+    c._arm_inertia = np.array([a.rotor_inertia for a in p.arm])
+    c._arm_kt = np.array([a.torque_constant for a in p.arm])
+    c._stiffness = np.array([a.stiffness for a in p.arm])
+    c._arm_limit = np.array([a.current_limit for a in p.arm])
+    c._wheel_inertia = wheel_motor_inertia(robot, nominal) if wheel_inertia is None else wheel_inertia
+    c._wheel_kt = p.wheel_motor.torque_constant
+    c._wheel_limit = p.wheel_motor.current_limit
+    c._radius = robot.rolling_radius  # odometry x = r·θw at the loaded rolling radius (model.py)
+    c._arm_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=3)
+    c._wheel_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=1)  # the motor's own encoder
+    c._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
+    c._rtob = ReactionTorqueObserver.for_arm(p, g.rtob_cutoff, ts)
+    c._wheel_dob = DisturbanceObserver(c._wheel_inertia, c._wheel_kt, g.dob_cutoff, ts)
+    c._lean = cog_lean_per_acceleration(robot, nominal)
+    c._wheel = WheelStabiliser(g, c._radius, interaction_coefficients(robot, nominal), c._lean / c.cog_command[1])
+    c._config = Configuration(robot.model)
+    c._cog_task = CoMTask(robot.model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
+    c._cog_task.set_target(c.cog_command)

@@ -39,20 +39,16 @@ import pinocchio as pin
 
 from .balance import (
     DriveProfile,
-    WheelStabiliser,
-    cog_lean_per_acceleration,
-    interaction_coefficients,
-    wheel_motor_inertia,
 )
-from .controller import ControllerState, _sensor_floats
+from .controller import ControllerState, _sensor_floats, build_paper_loops
 from .gains import Gains, designed
 from .lqg import PlantLoopDesign, PlantLqgLoop, design_plant_loop
 from .model import BODY_ARM_JOINTS, TwmmRobot
-from .observers import DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
+from .observers import PseudoDifferentiator
 from .params import ARM_JOINTS
 from .plant import Command, Measurement
 from .stack import TaskStack
-from .tasks import CoMTask, Configuration, ResonanceRatioTask
+from .tasks import ResonanceRatioTask
 from .tasks.joints import as_slice
 
 METHODS = ("nullspace", "paper")
@@ -171,29 +167,10 @@ class EnhancedController:
         nominal = np.array([0.0, *p.nominal_arm_pose])
         self.arm_posture = nominal[1:]
         self.cog_command = robot.cog(nominal)
-        self._arm_inertia = np.array([a.rotor_inertia for a in p.arm])
-        self._arm_kt = np.array([a.torque_constant for a in p.arm])
-        self._stiffness = np.array([a.stiffness for a in p.arm])
-        self._arm_limit = np.array([a.current_limit for a in p.arm])
-        self._wheel_inertia = wheel_motor_inertia(robot, nominal)
-        self._wheel_kt = p.wheel_motor.torque_constant
-        self._wheel_limit = p.wheel_motor.current_limit
-        self._radius = robot.rolling_radius
-        self._arm_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=3)
+        build_paper_loops(self, robot, nominal, None)
         self._deflection_rate = PseudoDifferentiator(deflection_rate_cutoff, ts, size=3)
-        self._wheel_rate = PseudoDifferentiator(g.differentiator_cutoff, ts, size=1)
         self._body_acc = PseudoDifferentiator(body_acceleration_cutoff, ts, size=1)
-        self._arm_dob = DisturbanceObserver.for_arm(p, g.dob_cutoff, ts)
-        self._rtob = ReactionTorqueObserver.for_arm(p, g.rtob_cutoff, ts)
-        self._wheel_dob = DisturbanceObserver(self._wheel_inertia, self._wheel_kt, g.dob_cutoff, ts)
-        self._lean = cog_lean_per_acceleration(robot, nominal)
-        self._wheel = WheelStabiliser(
-            g, self._radius, interaction_coefficients(robot, nominal), self._lean / self.cog_command[1]
-        )
         model = robot.model
-        self._config = Configuration(model)
-        self._cog_task = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
-        self._cog_task.set_target(self.cog_command)
         if cog_joints not in ("arm", "body+arm"):
             raise ValueError(f"cog_joints must be 'arm' or 'body+arm', got {cog_joints!r}")
         self.cog_joints = cog_joints
