@@ -60,12 +60,13 @@ def test_certificate_calls_designed_gains_stable_and_table_vii_unstable():
 
 def test_certificate_agrees_with_simulation_about_an_unstable_set():
     # Table VII's gains: the certificate finds a real mode at +0.050 1/s (a 20 s time constant): the robot, started
-    # with a 10 mrad tilt on a flat floor, balances for a while but runs away instead of standing still.
+    # with a 10 mrad tilt on a flat floor, balances for a while but runs away instead of standing still (measured:
+    # 1 m from its start at 8.1 s, 4.0 m by 15 s, 59 m by 40 s; 15 s are simulated).
     with pytest.warns(UnstableGainsWarning):
         rough_floor(gains=table_vii(), duration=0.2)
     plant = Plant(load_robot(), terrain=flat_floor())
     plant.reset(q_body_arm=np.array([0.01, *NOMINAL.params.nominal_arm_pose]))
-    log = simulate(plant, WholeBodyController(NOMINAL, table_vii()), 40.0)
+    log = simulate(plant, WholeBodyController(NOMINAL, table_vii()), 15.0)
     assert np.max(np.abs(log["x_wheel"])) > 1.0
 
 
