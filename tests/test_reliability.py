@@ -120,18 +120,29 @@ def main_job(out: Path, *options: str, importtime: bool = False, duration: str =
 
 
 @pytest.fixture(scope="module")
-def earlier(tmp_path_factory) -> Path:
-    """A complete run-set of the main job (the earlier results every interrupted run must keep)."""
-    out = tmp_path_factory.mktemp("earlier") / "rough_floor"
-    done = subprocess.run(
-        [sys.executable, str(EXAMPLE), "--out", str(out), "--duration", DURATION, "--no-progress"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert_complete_set(out)
-    return out
+def earlier(shared_runs) -> Path:
+    """A complete run-set of the main job (the earlier results every interrupted run must keep), run once per
+    session: the tests copy it or check that it stays as it is."""
+
+    def run_main_job(folder: Path) -> None:
+        done = subprocess.run(
+            [
+                sys.executable,
+                str(EXAMPLE),
+                "--out",
+                str(folder / "rough_floor"),
+                "--duration",
+                DURATION,
+                "--no-progress",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr[-3000:]
+        assert_complete_set(folder / "rough_floor")
+
+    return shared_runs.directory("reliability_earlier", run_main_job) / "rough_floor"
 
 
 # -- API: bad input is a TypeError/ValueError naming the field, before any work -----------------------------------
