@@ -33,10 +33,16 @@ def _table(result):
 
 
 @pytest.fixture(scope="module")
-def serial_table(tmp_path_factory):
-    result = run_sweep(study_from_dict(TINY), SerialExecutor(), tmp_path_factory.mktemp("s") / "s.sqlite")
-    assert len(result.rows) == 4 and all(r["status"] == "completed" for r in result.rows)
-    return _table(result)
+def serial_table(shared_runs):
+    """The TINY study's table run serially in this process, once per session (all xdist workers read it)."""
+
+    def run(folder):
+        result = run_sweep(study_from_dict(TINY), SerialExecutor(), folder / "s.sqlite", progress=False)
+        assert len(result.rows) == 4 and all(r["status"] == "completed" for r in result.rows)
+        (folder / "table.json").write_text(json.dumps(_table(result)))
+
+    table = json.loads((shared_runs.directory("sweep_serial_table", run) / "table.json").read_text())
+    return {key: tuple(row) for key, row in table.items()}
 
 
 def test_study_expands_to_a_grid_crossed_with_the_draws():
@@ -101,17 +107,13 @@ def test_the_same_table_on_dask_with_a_worker_killed(serial_table, tmp_path):
     with cluster, distributed.Client(cluster) as client:
         plain = run_sweep(study_from_dict(TINY), client.get_executor(), tmp_path / "d.sqlite", progress=False)
         assert _table(plain) == serial_table
-        address, pid = next(iter(client.run(os.getpid).items()))
-        # The victim's nanny is told not to start a new worker (a new process would import the library again, about
-        # 3 s of CPU, and the cluster's shutdown waits for it): the other worker finishes the sweep.
-        (nanny,) = [n for n in cluster.workers.values() if n.worker_address == address]
-        nanny.close_gracefully()
+        pids = list(client.run(os.getpid).values())
         killed = []
 
         def kill_one(key, row):
             if not killed:
-                os.kill(pid, signal.SIGKILL)
-                killed.append(pid)
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
 
         result = run_sweep(
             study_from_dict(TINY), client.get_executor(), tmp_path / "dk.sqlite", progress=False, on_row=kill_one
