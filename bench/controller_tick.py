@@ -209,7 +209,7 @@ from wbc_twmm.controller import METHODS, WholeBodyController
 from wbc_twmm.observers import BodyAngleEstimator, DisturbanceObserver, PseudoDifferentiator, ReactionTorqueObserver
 from wbc_twmm.plant import Command, Plant
 from wbc_twmm.stack import TaskStack
-from wbc_twmm.tasks import CoMTask, Configuration, ResonanceRatioTask
+from wbc_twmm.tasks import CoMTask, Configuration, PostureTask, ResonanceRatioTask, load_example_robot
 from wbc_twmm.terrain import rough_floor
 robot = load_robot()
 t1 = [c() for c in clocks]
@@ -224,6 +224,13 @@ rrc.set_target(np.zeros(3))
 config = Configuration(model, robot.configuration(np.array([0.0, 0.6, -0.9, 0.4])))
 for method in ("paper", "nullspace"):
     TaskStack(model, [cog, rrc], method=method, joints=("body", "arm1", "arm2", "arm3")).solve(config)
+ur5 = load_example_robot("ur5")  # the generic stack's kernel: a 3-row COM primary and a posture (hierarchy_solve)
+com = CoMTask(ur5.model, kp=1.0, kd=1.0)
+com.set_target(np.zeros(3))
+posture = PostureTask(ur5.model, kp=1.0, kd=1.0)
+posture.set_target(ur5.q0)
+ur5_q = np.array([0.3, -1.2, 1.4, -1.0, -1.5, 0.2])
+TaskStack(ur5.model, [com, posture], method="nullspace").solve(Configuration(ur5.model, ur5_q))
 PseudoDifferentiator(size=3).update(np.zeros(3))
 DisturbanceObserver(1.0, 1.0).update(1.0, 1.0)
 ReactionTorqueObserver(1.0, 1.0).update(1.0, 1.0, 0.0)
