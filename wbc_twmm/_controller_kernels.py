@@ -410,8 +410,7 @@ def back(com, origin, jac_com, jac_origin, drift, B, ix, q, v):
         B[RRC_ERR : RRC_ERR + 4], B[RRC_RATE : RRC_RATE + 4], B[RRC_ACC : RRC_ACC + 4],
     )  # fmt: skip
     method = B[METHOD]
-    # A strided 2-D view and a run-time flag, as TaskStack._solve_fast passes them: one compiled prioritised_solve
-    A = B[AMAT : AMAT + 8].reshape((2, 4))[:, :]
+    A = B[AMAT : AMAT + 8].reshape((2, 4))  # prioritised_solve's one signature takes it as TaskStack's J
     for k in range(4):
         B[PHI + k] = B[RRC_ACC + ix[I_TO_STACK + k]]
         col = ix[I_V_COLS + k]

@@ -111,7 +111,7 @@ def drive_error(params, wheel_angle, wheel_rate, x_cmd, v_cmd):
     return radius * wheel_angle - x_cmd, radius * wheel_rate - v_cmd
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into front/wheel_update (the Python class compiles its own)
 def wheel_demand(params, state, wheel_angle, wheel_rate, x_cmd, v_cmd, acceleration, jerk):
     """The drive command with its acceleration corrected by the drive error: (x_cmd, ẋ_cmd, ẍ_dem, x⃛_dem).
 
@@ -123,7 +123,7 @@ def wheel_demand(params, state, wheel_angle, wheel_rate, x_cmd, v_cmd, accelerat
     return x_cmd, v_cmd, acceleration - kpa * error - kia * integral, jerk - kpa * rate - kia * error
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into front/wheel_update (the Python class compiles its own)
 def drive_feedback(params, state, wheel_angle, wheel_rate, x_cmd, v_cmd):
     """K_px·e + K_vx·ė + K_ix·∫e dt [rad/s²]; advances the error's integral in ``state``."""
     error, rate = drive_error(params, wheel_angle, wheel_rate, x_cmd, v_cmd)
@@ -131,7 +131,7 @@ def drive_feedback(params, state, wheel_angle, wheel_rate, x_cmd, v_cmd):
     return params[KPX] * error + params[KVX] * rate + params[KIX] * state[ERROR_INTEGRAL]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into the controller's tail (the Python class compiles its own)
 def wheel_update(
     params, interaction, state, body_angle, body_rate, wheel_angle, wheel_rate, x_cmd, v_cmd, acceleration, jerk, arm
 ):

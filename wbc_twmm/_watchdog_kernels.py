@@ -3,6 +3,9 @@
 Channels, in this order (their names: ``wbc_twmm.watchdog.CHANNELS``): the timestamp, the three arm encoders, the
 wheel encoder, the inclinometer, the gyro, the three arm currents, the wheel current. :func:`watch` returns 0 or
 1 + the index of the first stale channel.
+
+The helpers only :func:`watch` calls are inlined into it (``inline="always"``: typed in the caller, no compilation
+of their own), but for ``_restart``: called from four places, it costs less compiled once.
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ EXPECTED_ACC, EXPECTED_RATE, EXPECTED_CURRENT, EXPECTED_TAU_INT = 0, 4, 8, 12
 EXPECTED_SIZE = 15
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # only watch calls it: typed in it, not compiled alone
 def _reading(c, t, motors, wheel_angle, inclination, gyro, currents, wheel_current):
     if c == T_CHANNEL:
         return t
@@ -73,7 +76,7 @@ def _restart(state, c, value, speed):
     state[s + MOMENT] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # only watch calls it: typed in it, not compiled alone
 def _encoder_stale(state, limits, c, acceleration, current, period):
     """One more tick without a count: whether the encoder is stale (the rules: watchdog.py).
 
@@ -97,7 +100,7 @@ def _encoder_stale(state, limits, c, acceleration, current, period):
     return abs(state[s + SHIFT]) > allowed
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # only _torque_implausible calls it: typed in watch, not compiled alone
 def torque_bound(state, limits, c):
     """(|∬(Kt·I − τint)|, its bound) over arm encoder channel ``c``'s current hold [N·m·s²] (watchdog.py).
 
@@ -120,7 +123,7 @@ def torque_bound(state, limits, c):
     return abs(state[s + MOMENT]), allowed
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # only watch calls it: typed in it, not compiled alone
 def _torque_implausible(state, limits, c, current, tau_int, period):
     """One more tick without a count: whether the arm motor's torque moved the joint beyond a step (``torque_bound``).
 

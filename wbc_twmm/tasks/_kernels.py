@@ -14,12 +14,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import boolean, float64, int64, njit, types, void
 
 from .linalg import RANK_TOLERANCE
 
+# Read-only inputs of any layout (CoMTask's targets are read-only or not, the controller passes its buffer's slices
+# and a literal flag, TaskStack a C-contiguous J where the controller's is strided): one compiled specialisation
+# of com_task_update and prioritised_solve for every caller, compiled on import.
+_IN, _IN2, _ROWS = (types.Array(t, d, "A", readonly=True) for t, d in ((float64, 1), (float64, 2), (int64, 1)))
+_OUT, _OUT2 = float64[::1], float64[:, ::1]
 
-@njit(cache=True)
+
+@njit(
+    void(_IN, _IN, _IN, _IN, _IN, boolean, _IN, _IN, _IN2, _IN2, _ROWS, _IN, _OUT, _OUT2, _OUT, _OUT, _OUT, _OUT),
+    cache=True,
+)
 def com_task_update(
     kp, kd, x_cmd, v_cmd, a_cmd, feedforward, com, origin, jac_com, jac_origin, rows, v, pos, jac, vel, err, rate, acc
 ):
@@ -77,7 +86,7 @@ def rrc_law(kp, kd, kr, q_cmd, v_cmd, q, v, tau, err, err_rate, acc):
         acc[i] = (kp[i] * err[i] + kd[i] * err_rate[i]) - kr[i] * tau[i]
 
 
-@njit(cache=True)
+@njit(boolean(_IN2, _IN, _IN, _IN, boolean, boolean, float64, _OUT), cache=True)  # the stack's and the controller's
 def prioritised_solve(A, b, w_inv, phi, has_phi, project, eps2, x):
     """One primary of 1-2 rows, then optionally a reference φ on every joint: eq 30 with eq 31 or eq 29.
 
@@ -178,7 +187,9 @@ def hierarchy_solve(A, b, w_inv, sel, scale, acc, mode, threshold, max_step, x):
     m, n = A.shape
     k = sel.shape[0]
     low = np.empty((max(m, k), max(m, k)))
-    t = b.copy()
+    t = np.empty(m)
+    for r in range(m):  # b's copy, element by element (one allocation kind compiled: np.empty of a size)
+        t[r] = b[r]
     reference = mode == 1 or mode == 2
     phi = np.empty(n if reference else 0)
     if reference:
@@ -224,7 +235,9 @@ def hierarchy_solve(A, b, w_inv, sel, scale, acc, mode, threshold, max_step, x):
         return False
     _cho_solve(low, rhs)
     # The step W⁻¹·Pᵀ·Sᵀ·y = P·W⁻¹·Sᵀ·y (y = G₂⁻¹·r₂): z = W⁻¹·Sᵀ·y less W⁻¹·Jᵀ·(G⁻¹·J·z), G⁻¹·J·z = U·(s∘y).
-    back = np.zeros(m)
+    back = np.empty(m)
+    for r in range(m):
+        back[r] = 0.0
     for i in range(k):
         c = sel[i]
         y = scale[i] * rhs[i]
