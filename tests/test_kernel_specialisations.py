@@ -66,3 +66,33 @@ def test_the_terrain_and_the_plant_share_one_contact_search():
     assert len(features) >= 1  # the wheel stands on the floor (or a plate): the search found its contact
     assert len(terrain_features.signatures) == 1
     assert len(physics.signatures) == 1
+
+
+def test_the_com_task_and_the_two_row_solve_compile_once_for_every_caller():
+    """CoMTask (read-only or writable targets, with or without an origin), TaskStack's fast path and the controller's
+    fused tick share one compilation of com_task_update and of prioritised_solve (each was compiled twice before).
+    """
+    from wbc_twmm.stack import TaskStack
+    from wbc_twmm.tasks import CoMTask, Configuration, ResonanceRatioTask
+    from wbc_twmm.tasks._kernels import com_task_update, prioritised_solve
+
+    robot = load_robot()
+    model = robot.model
+    config = Configuration(model, robot.configuration(np.array([0.0, 0.6, -0.9, 0.4])))
+    cog = CoMTask(model, subtree="body", relative_to="body", axes="xz", kp=4.0, kd=2.0)
+    cog.set_target(np.array([0.01, 0.3]))  # ẋ_cmd, ẍ_cmd: the shared read-only zero
+    rrc = ResonanceRatioTask(model, ("arm1", "arm2", "arm3"), kpn=1.0, kvn=1.0, kr=1.0, zero_joints=("body",))
+    rrc.set_target(np.zeros(3))
+    qdd = {}
+    for method in ("paper", "nullspace"):
+        stack = TaskStack(model, [cog, rrc], method=method, joints=("body", "arm1", "arm2", "arm3"))
+        qdd[method] = stack.solve(config).qdd.copy()
+    assert np.abs(qdd["paper"]).max() > 0.0 and not np.array_equal(qdd["paper"], qdd["nullspace"])
+    fed = CoMTask(model, kp=4.0, kd=2.0)  # no origin; writable ẋ_cmd and ẍ_cmd
+    fed.set_target(np.array([0.0, 0.0, 0.3]), np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]))
+    fed.update(config)
+    assert fed.acceleration[2] != 0.0
+    plant = Plant(robot, terrain=rough_floor())
+    WholeBodyController(robot, method="paper").update(plant.measure())
+    assert len(com_task_update.signatures) == 1
+    assert len(prioritised_solve.signatures) == 1
