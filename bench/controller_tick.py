@@ -14,7 +14,8 @@ run on a shared machine, affects both alike; each ratio is the median of the per
 2. **one 1 ms control period of the closed loop** (``simulate``: the measurement, the controller, 10 plant steps,
    the log row), per method: a short rough-floor run per round, wall time per control tick.
 3. **numba compile and load**: a first process with an empty ``NUMBA_CACHE_DIR`` steps a plant, ticks a controller
-   of every method, solves a stack and steps the observers (compiling every kernel: the target of ≤ 20 s in all),
+   of every method, solves the two-wheel stack and a generic one (ur5: a 3-row COM over a posture, the stack's
+   ``hierarchy_solve``) and steps the observers (compiling every kernel: the target of ≤ 20 s in all),
    a second process does the same from that cache; both print the wall and CPU seconds of the imports and of the
    first use. ``--per-kernel`` adds each kernel's own compile time (CPU s, from numba's compile events).
 
@@ -249,9 +250,9 @@ def compile_times(per_kernel: bool = False) -> None:
     """Print the kernels' compile time (first process) and load time (second process), fresh numba cache.
 
     The first use of every kernel: a plant on the rough floor (step, advance, truth, terrain contacts), the first
-    tick of a controller of every method, a stack, the observers. Wall and CPU seconds (on a shared machine the
-    wall time also counts other processes' load). ``per_kernel``: also the CPU seconds of each kernel's
-    compilation (the kernels it compiles inside excluded), largest first.
+    tick of a controller of every method, the two-wheel stack and a ur5 COM + posture stack, the observers. Wall
+    and CPU seconds (on a shared machine the wall time also counts other processes' load). ``per_kernel``: also the
+    CPU seconds of each kernel's compilation (the kernels it compiles inside excluded), largest first.
     """
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
@@ -265,8 +266,8 @@ def compile_times(per_kernel: bool = False) -> None:
     (wall_a, cpu_a, wall_b, cpu_b), (wall_c, cpu_c, wall_d, cpu_d) = runs[0]["times"], runs[1]["times"]
     first, second = (wall_a + wall_b, cpu_a + cpu_b), (wall_c + wall_d, cpu_c + cpu_d)
     print(
-        "first use of every kernel (a plant step and advance, the first tick of every controller method, a stack, the\n"
-        "observers) in a new process, imports and model included (kernels with a signature compile on import):\n"
+        "first use of every kernel (a plant step and advance, the first tick of every controller method, two stacks,\n"
+        "the observers) in a new process, imports and model included (kernels with a signature compile on import):\n"
         f"  empty numba cache {first[0]:.2f} s ({first[1]:.2f} s CPU), cache filled {second[0]:.2f} s "
         f"({second[1]:.2f} s CPU; the imports and the model {wall_c:.2f} s, loading the kernels and the first use "
         f"{wall_d:.2f} s)\n"
