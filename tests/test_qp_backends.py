@@ -157,7 +157,13 @@ def test_quadruped_with_torques_and_cones_binding_backends_agree_and_priority_ho
     """anymal (not used while developing the reduction) on four point feet, a random velocity, torques capped at 25 %:
     a knee torque and the cones bind. proxqp, quadprog and daqp agree on q̈ to 1e-6 (measured: bit for bit), and the
     COM acceleration recomputed with pin.centerOfMass is the same with and without the posture below it, to 1e-8
-    (measured 7e-16 m/s²), though the bounds keep it 14 m/s² from its request."""
+    (measured 7e-16 m/s²), though the bounds keep it 14 m/s² from its request.
+
+    The COM level alone fixes the COM acceleration, not q̈: its q̈ is chosen by the 1e-8 tie-break only, and which
+    bounds bind there depends on the point the polish certifies within the tie-break's tolerance (proxqp's iterate
+    after its short budget varies at rounding level from one process to the next: seen once in CI, the knee's torque
+    bound at 91% of its limit instead of at it, the same COM acceleration). So the back-ends are compared on q̈ with
+    the posture (unique) and on the COM acceleration without it."""
     robot = load_example_robot("anymal")
     model, data = robot.model, robot.model.createData()
     rng = np.random.default_rng(5)
@@ -176,10 +182,11 @@ def test_quadruped_with_torques_and_cones_binding_backends_agree_and_priority_ho
             limits = JointLimits.from_model(model)
             stack = TaskStack(model, levels, method="qp", dynamics=dyn, contacts=feet, limits=limits, solver=solver)
             sol = stack.solve(Configuration(model, q, v))
-            assert sol.status is Status.DEGRADED and "torque bounds" in sol.message, (solver, sol.message)
+            assert sol.status is Status.DEGRADED and "bounds active" in sol.message, (solver, sol.message)
             assert np.all(np.abs(sol.tau) <= tau_max + 1e-9), solver
             pin.centerOfMass(model, data, q, v, sol.qdd)
             if with_posture:
+                assert "torque bounds" in sol.message, (solver, sol.message)
                 answers[solver] = sol.qdd
                 np.testing.assert_allclose(data.acom[0], alone[solver], atol=1e-8, err_msg=solver)
             else:
@@ -188,6 +195,7 @@ def test_quadruped_with_torques_and_cones_binding_backends_agree_and_priority_ho
     assert {"proxqp", "quadprog", "daqp"} <= set(answers)
     for solver, qdd in answers.items():
         np.testing.assert_allclose(qdd, answers["proxqp"], atol=1e-6, err_msg=solver)
+        np.testing.assert_allclose(alone[solver], alone["proxqp"], atol=1e-8, err_msg=solver)
 
 
 def test_polish_lands_an_inexact_answer_on_the_exact_face_optimum():
