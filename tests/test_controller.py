@@ -412,11 +412,10 @@ def _with_a_twin(paper: WholeBodyController, qp: WholeBodyController) -> dict[st
 
 def test_qp_matches_the_paper_method_when_no_bound_binds(monkeypatch):
     """The controller's QP (eq 31 under the current limits' acceleration bounds) gives the paper's answer when no
-    bound binds, computed by proxsuite on every tick of the first 6 s of the rough floor (standing, the drive's
-    acceleration, two plates). Measured gaps: q̈ 1.7e-5 rad/s², arm currents 1.1e-7 A, at the controller's QP
-    tolerance (QP_TOLERANCE = 1e-7 on the scaled KKT residuals; the issue's 1e-9 is out of reach at that setting).
-    The wheel current's gap grows slowly (8.6e-7 A at 6 s; 1.4e-6 A with the fused tick): each controller
-    integrates its own q̈ into the wheel's rate command (eq 40's interaction term, eq 43)."""
+    bound binds, solved by the QP back-end on every tick of the first 6 s of the rough floor (standing, the drive's
+    acceleration, two plates): proxsuite's answer (or the last tick's face) polished onto the face's exact optimum
+    and certified by its KKT conditions (tasks/qp.py). Measured gaps: q̈ 9.5e-14 rad/s², arm currents 6.7e-16 A,
+    wheel current 1.4e-13 A (each controller integrates its own q̈ into the wheel's rate command, eq 40, 43)."""
     spy = _SolverSpy(monkeypatch)
     drive = DriveProfile()
     paper = WholeBodyController(NOMINAL, drive=drive)
@@ -427,9 +426,9 @@ def test_qp_matches_the_paper_method_when_no_bound_binds(monkeypatch):
     assert spy.calls >= ticks  # the solver ran on every tick (one QP per stack level)
     assert min(spy.margins) > 1.0  # rad/s²: no bound came near binding
     assert len(gaps["arm"]) == ticks
-    assert max(gaps["acceleration"]) < 1e-4  # rad/s²
-    assert max(gaps["arm"]) < 1e-6  # A
-    assert max(gaps["wheel"]) < 1e-5  # A
+    assert max(gaps["acceleration"]) < 1e-9  # rad/s²
+    assert max(gaps["arm"]) < 1e-9  # A
+    assert max(gaps["wheel"]) < 1e-9  # A
     assert np.max(np.abs(log["command"][:, :3])) > 1.0  # the comparison covers currents of the order of the limit
 
 
