@@ -66,6 +66,21 @@ def test_importing_the_tasks_does_not_read_package_metadata():
     assert out.strip() == "False"
 
 
+def _recomputed_dynamics(model, data, q, v, sol, soles) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """With Pinocchio: the equation of motion's residual M·q̈ + h − Sᵀτ − Σ Jcᵀf of ``sol`` (free-flyer root) and
+    each sole's classical acceleration (LOCAL) under its q̈."""
+    pin.forwardKinematics(model, data, q, v, sol.qdd)
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    gap = pin.rnea(model, data, q, v, sol.qdd)
+    gap[6:] -= sol.tau
+    accelerations = {}
+    for c in soles:
+        accelerations[c.name] = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
+        gap -= pin.getFrameJacobian(model, data, c.frame_id, pin.LOCAL).T @ sol.forces[c.name]
+    return gap, accelerations
+
+
 def test_weighted_qp_on_two_soles_is_not_falsely_damped(icub):
     """qp-weighted with contacts said "damped" every tick: it compared with a least squares that floats the base.
 
@@ -89,15 +104,8 @@ def test_weighted_qp_on_two_soles_is_not_falsely_damped(icub):
     assert "damped" not in sol.message and "bounds active" not in sol.message
     pin.centerOfMass(model, data, q, v, sol.qdd)
     assert np.linalg.norm(data.acom[0] - com.acceleration) > 1e-3  # the COM is indeed not met
-    pin.forwardKinematics(model, data, q, v, sol.qdd)
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    gap = pin.rnea(model, data, q, v, sol.qdd)
-    gap[6:] -= sol.tau
-    for c in soles:
-        acc = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
-        assert np.abs(acc).max() < 1e-6
-        gap -= pin.getFrameJacobian(model, data, c.frame_id, pin.LOCAL).T @ sol.forces[c.name]
+    gap, accelerations = _recomputed_dynamics(model, data, q, v, sol, soles)
+    assert all(np.abs(acc).max() < 1e-6 for acc in accelerations.values())
     assert np.abs(gap).max() < 1e-6
     assert np.all(np.abs(sol.tau) <= tau_max + 1e-9)
 
@@ -142,15 +150,9 @@ def test_contact_qp_with_binding_cones_and_torques_holds_the_soles(icub):
     stack = TaskStack(model, [com, posture], method="qp", dynamics=dyn, contacts=soles, limits=limits)
     sol = stack.solve(Configuration(model, q, v))
     assert sol.status is Status.DEGRADED and "bounds active" in sol.message, sol.message
-    pin.forwardKinematics(model, data, q, v, sol.qdd)
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    gap = pin.rnea(model, data, q, v, sol.qdd)
-    gap[6:] -= sol.tau
+    gap, accelerations = _recomputed_dynamics(model, data, q, v, sol, soles)
     for c in soles:
-        acc = pin.getFrameClassicalAcceleration(model, data, c.frame_id, pin.LOCAL).vector
-        assert np.abs(acc - c.acceleration).max() < 1e-6
-        gap -= pin.getFrameJacobian(model, data, c.frame_id, pin.LOCAL).T @ sol.forces[c.name]
+        assert np.abs(accelerations[c.name] - c.acceleration).max() < 1e-6
         assert sol.forces[c.name][2] > 0.0
     assert np.abs(gap).max() < 1e-6
     assert np.all(np.abs(sol.tau) <= tau_max + 1e-6)
