@@ -131,6 +131,8 @@ def test_enhanced_controller_reads_sensors_only_and_rejects_bad_input():
         EnhancedController(NOMINAL, cog_joints="legs")
     with pytest.raises(ValueError, match="method"):
         EnhancedController(NOMINAL, method="qp")
+    with pytest.raises(TypeError, match="lqg"):
+        EnhancedController(NOMINAL, lqg="yes")  # not silently left off
     with pytest.raises(ValueError, match="design"):
         rough_floor(design="magic", duration=0.01)
 

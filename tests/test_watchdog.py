@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 import numpy as np
 import pytest
@@ -227,4 +228,6 @@ def test_disabled_watchdog_and_bad_input():
         WatchdogSettings(hold_ticks=0)
     with pytest.raises(ValueError, match="uncommanded_torque"):
         WatchdogSettings(uncommanded_torque=-1.0)
+    with pytest.raises(ValueError, match="axle_acceleration"):
+        WatchdogSettings(axle_acceleration=math.nan)
     assert len(CHANNELS) == 11

@@ -156,6 +156,8 @@ class EnhancedController:
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        if not isinstance(lqg, bool | PlantLoopDesign):
+            raise TypeError(f"lqg must be True, False or a PlantLoopDesign, got {lqg!r}")
         p = robot.params
         gains = enhanced_gains(robot) if gains is None else gains
         if gains.body_angle_crossover > 0.0:
