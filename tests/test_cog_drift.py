@@ -77,7 +77,8 @@ def test_a_subtree_drift_relative_to_a_moving_joint_is_the_time_derivative_of_j_
     config = Configuration(model)
     rng = np.random.default_rng(2)
     for _ in range(20):
-        q, v = pin.randomConfiguration(model), rng.normal(0.0, 2.0, model.nv)
+        q = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit)  # seeded (pin's own draw is not)
+        v = rng.normal(0.0, 2.0, model.nv)
         config.update(q, v)
         reference = derivative_of_j_times_v(model, root, origin, q, v)
         origin_drift = config.joint_drift(origin)
