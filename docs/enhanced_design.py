@@ -2,6 +2,7 @@
 
 Run: python docs/enhanced_design.py [--skip-runs] [--skip-bound] [--skip-certificate] [--output-feedback]
 [--lqg-loop] [--edge-windows] [--seeds 100 101 102] [--workers 2]
+or: python docs/enhanced_design.py --held-out 1 2 3 [--held-out-plants nominal heavier longer]
 (about 15 min of CPU with the runs; the certificate and the bound alone take about 2 min; --output-feedback alone
 about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min)
 
@@ -27,6 +28,8 @@ about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min)
 6. ``--edge-windows``: where the z error of the paper baseline and of the enhanced design sits (nominal, default
    floor): its energy in windows after the plate edges, its frequency bands, the currents' peaks against their
    limits and the contact's normal force.
+7. ``--held-out SEED ...``: only the acceptance on those random floors (x and z halved, within 2 cm of 3.8 m, no
+   later than the paper with RRC), one row per floor, and the median and worst z change.
 
 Figures go to docs/figures/enhanced_*.png.
 """
@@ -382,6 +385,33 @@ def runs(seeds: list[int], workers: int) -> None:
     plt.close(fig)
 
 
+def held_out(seeds: list[int], plants: list[str], workers: int) -> None:
+    """The acceptance on many random floors never used in the design: one row per plant and floor."""
+    cases = [(d, p, str(s)) for p in plants for s in seeds for d in DESIGNS]
+    start = time.time()
+    with ProcessPoolExecutor(workers) as pool:
+        results = dict(zip(cases, pool.map(_run, cases), strict=True))
+    print(f"\n## Held-out random floors ({len(cases)} runs of 16 s, {time.time() - start:.0f} s)")
+    print("| plant | seed | enhanced x / z vs baseline | arrival enhanced / paper + RRC [s] | final [m] | met |")
+    print("| --- | ---: | ---: | ---: | ---: | --- |")
+    z_changes = []
+    for plant, floor in dict.fromkeys((p, f) for _, p, f in cases):
+        base, rrc, new = (results[d, plant, floor] for d in DESIGNS)
+        dx, dz = (new[k] / base[k] - 1.0 for k in ("vibration_x", "vibration_z"))
+        z_changes.append(dz)
+        met = (
+            new["status"] == "completed"
+            and max(dx, dz) <= -0.5
+            and abs(new["distance"] - 3.8) < 0.02
+            and new["arrival_time"] <= rrc["arrival_time"]
+        )
+        print(
+            f"| {plant} | {floor} | {dx:+.1%} / {dz:+.1%} | {new['arrival_time']:.2f} / {rrc['arrival_time']:.2f} |"
+            f" {new['distance']:.4f} | {'yes' if met else '**no**'} |"
+        )
+    print(f"z change: median {np.median(z_changes):+.1%}, worst {max(z_changes):+.1%}")
+
+
 EDGE_BINS = ((-0.02, 0.03), (0.03, 0.1), (0.1, 0.3))
 """Windows after each edge event [s]: the corner met (or the far edge passed), the first cycle, the ringing."""
 Z_BANDS = ((1, 3), (3, 6), (6, 9), (9, 15), (15, 40))
@@ -454,8 +484,15 @@ def main() -> None:
     parser.add_argument("--lqg-loop", action="store_true", help="the LQG loops on the enhanced design")
     parser.add_argument("--edge-windows", action="store_true", help="where the z error sits, in time and frequency")
     parser.add_argument("--seeds", type=int, nargs="+", default=[100, 101, 102], help="held-out random floors")
+    parser.add_argument(
+        "--held-out", type=int, nargs="+", metavar="SEED", help="only the acceptance survey on these random floors"
+    )
+    parser.add_argument("--held-out-plants", nargs="+", default=["nominal"], choices=list(PLANTS))
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
+    if args.held_out:
+        held_out(args.held_out, args.held_out_plants, args.workers)
+        return
     FIGURES.mkdir(exist_ok=True)
     if not args.skip_certificate:
         certificates()

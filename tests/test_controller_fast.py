@@ -7,12 +7,14 @@ import math
 import pickle
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from wbc_twmm import DriveProfile, Plant, WholeBodyController, load_robot
 from wbc_twmm.enhanced import EnhancedController
+from wbc_twmm.gains import designed
 from wbc_twmm.simulation import simulate
 from wbc_twmm.terrain import rough_floor
 
@@ -33,11 +35,14 @@ def _stack_at_the_last_tick(c: WholeBodyController):
     return c._stack.solve(c._config)
 
 
-@pytest.mark.parametrize("method", ["paper", "nullspace"])
-def test_the_fused_tick_solves_what_the_task_stack_solves(method):
+@pytest.mark.parametrize("method, khv_z", [("paper", 0.0), ("nullspace", 0.0), ("paper", 200.0)])
+def test_the_fused_tick_solves_what_the_task_stack_solves(method, khv_z):
     """Each tick, the controller's own TaskStack (Configuration, CoMTask, ResonanceRatioTask, TaskStack.solve) is
-    given the fused tick's state and targets: it returns the same accelerations and the same measured COG."""
-    controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
+    given the fused tick's state and targets: it returns the same accelerations and the same measured COG. Also
+    with the COG's z row damped on its own (``Gains.khv_z``, the enhanced design's)."""
+    gains = replace(designed(load_robot()), khv_z=khv_z)
+    controller = WholeBodyController(load_robot(), gains, method=method, drive=DriveProfile())
+    np.testing.assert_array_equal(controller._cog_task.kd, [gains.khv, khv_z or gains.khv])
     plant = Plant(load_robot(), terrain=rough_floor())
     worst = {"qdd": 0.0, "cog": 0.0}
 

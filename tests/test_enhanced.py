@@ -7,6 +7,7 @@ certificates are checked here).
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -36,7 +37,7 @@ from wbc_twmm.lqg import (
     simulate_output_feedback,
 )
 from wbc_twmm.params import RobotParams, heavier, longer
-from wbc_twmm.plant import Plant
+from wbc_twmm.plant import Measurement, Plant
 from wbc_twmm.scenarios import rough_floor
 from wbc_twmm.terrain import Terrain, random_rough_floor
 
@@ -86,27 +87,7 @@ def test_enhanced_halves_the_horizontal_vibration_of_the_paper_baseline(runs, fl
     assert runs("enhanced", True, floor)["vibration_x"] <= 0.5 * runs("paper", False, floor)["vibration_x"]
 
 
-Z_NOT_HALVED = (
-    "measured: the enhanced design lowers the 1 Hz high-passed COG z error by {} on the {} floor, not 50%: what is "
-    "left sits in the first 100 ms after the plate edges, the links' response to the tyre's bounce (docs/enhanced.md, "
-    "'Where the z residual sits'). The output-feedback bound says the sensors allow it "
-    "(test_output_feedback_bound_halves_both_axes_with_the_robots_sensors); the LQG loop built on the linearisation "
-    "does not carry over to the driving robot"
-)
-
-
-@pytest.mark.parametrize(
-    "floor",
-    [
-        "default",  # 0.0333 vs 0.0689 mm: 52% (the deflection model with the measured base accelerations)
-        pytest.param(
-            "random",
-            marks=pytest.mark.xfail(
-                strict=True, reason=Z_NOT_HALVED.format("48% (0.0363 vs 0.0694 mm)", "seed-7 random")
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("floor", ["default", "random"])
 def test_enhanced_halves_the_vertical_vibration_of_the_paper_baseline(runs, floor):
     assert runs("enhanced", True, floor)["vibration_z"] <= 0.5 * runs("paper", False, floor)["vibration_z"]
 
@@ -118,7 +99,7 @@ def test_certificate_calls_the_enhanced_design_stable_on_all_three_plants(params
     s = certificate.continuous[np.abs(np.abs(certificate.eigenvalues) - 1.0) > 3e-5]
     assert np.max(s.real) < -0.1  # every mode decays (the slowest: the drive loop)
     arm = s[(np.abs(s.imag) > 5.0) & (np.abs(s.imag) < 120.0)]
-    assert np.min(-arm.real / np.abs(arm)) > 0.15  # the arm's modes stay damped (measured ζ 0.20-0.31)
+    assert np.min(-arm.real / np.abs(arm)) > 0.15  # the arm's modes stay damped (measured ζ 0.19-0.28)
 
 
 def test_enhanced_gains_follow_eq_20_per_joint():
@@ -288,3 +269,35 @@ def test_the_deflection_model_counts_the_inertial_load_of_a_measured_base_accele
     expected = mass[arm, base_x] * a + mass[arm, body] * alpha
     assert np.abs(expected).min() > 1e-3  # a load worth checking on every joint [N·m]
     np.testing.assert_allclose(load, expected, rtol=1e-6, atol=1e-9)
+
+
+def test_the_links_rate_estimate_counts_the_rate_of_the_inertial_load():
+    """A constant jerk j of the axle (the wheel's angle a cubic in time, the body and the motors held): once the
+    pseudo-derivatives have settled, the links' rate estimate is the motors' (zero) less the load deflection's rate,
+    M(q)[arm, x]·j / K, with M from Pinocchio's CRBA and K the joints' stiffness."""
+    robot = NOMINAL
+    controller = EnhancedController(robot)
+    jerk, period, radius = 0.4, controller.gains.period, robot.rolling_radius  # [m/s³], [s], [m]
+    motors = np.array(robot.params.nominal_arm_pose)
+    for k in range(4000):  # 4 s: 40 time constants of the 10 rad/s load-rate pseudo-derivative
+        t = k * period
+        controller.update(Measurement(t, motors, jerk * t**3 / 6.0 / radius, 0.0, 0.0, np.zeros(3), 0.0))
+    link_rate = controller._v[robot.v_arm]
+    mass = pin.crba(robot.model, robot.model.createData(), robot.configuration(np.array([0.0, *motors])))
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    stiffness = np.array([a.stiffness for a in robot.params.arm])
+    expected = -mass[robot.v_arm, robot.joints["base_x"].idx_v] * jerk / stiffness
+    assert np.abs(expected).min() > 1e-4  # a rate worth checking on every joint [rad/s]
+    np.testing.assert_allclose(link_rate, expected, rtol=1e-4)
+
+
+@pytest.mark.parametrize("scale", [0.5, 2.0])
+def test_certificate_stays_stable_with_the_rotor_inertias_off_by_a_factor_of_two(scale):
+    """K_r3 = 100 (REACTION_GAIN_CAP) makes the RRC loop depend on the motors' reflected inertia: the plant's joint
+    2-3 rotor inertias at half and at twice the model's leave the design stable (measured: unstable at 0.4x)."""
+    arm = list(NOMINAL.params.arm)
+    for k in (1, 2):
+        arm[k] = replace(arm[k], rotor_inertia=arm[k].rotor_inertia * scale)
+    plant = load_robot(replace(NOMINAL.params, arm=tuple(arm)))
+    certificate = closed_loop_eigenvalues(lambda _: EnhancedController(NOMINAL), plant)
+    assert certificate.stable

@@ -493,5 +493,5 @@ def build_paper_loops(controller: Any, robot: TwmmRobot, nominal: np.ndarray, wh
     c._lean = cog_lean_per_acceleration(robot, nominal)
     c._wheel = WheelStabiliser(g, c._radius, interaction_coefficients(robot, nominal), c._lean / c.cog_command[1])
     c._config = Configuration(robot.model)
-    c._cog_task = CoMTask(robot.model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.khv)
+    c._cog_task = CoMTask(robot.model, subtree="body", relative_to="body", axes="xz", kp=g.khp, kd=g.cog_damping)
     c._cog_task.set_target(c.cog_command)

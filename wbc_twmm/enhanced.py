@@ -80,9 +80,20 @@ BASE_ACCELERATION_CUTOFF = 50.0
 """Cutoff [rad/s] of the pseudo-derivatives that give the spring-torque model the axle's and the body's measured
 accelerations (``base_acceleration``; ``docs/enhanced.md``)."""
 
-REACTION_GAIN_CAP = 60.0
+REACTION_GAIN_CAP = 100.0
 """Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, near the RRC loop's instability at
-the sampling rate (between 247 and 300 in the certificate; ``docs/enhanced.md``); 60 keeps a factor of four."""
+the sampling rate (between 250 and 300 in the certificate); 100 keeps a factor of 2.5 there, and the certificate
+stable with the joint 2-3 rotor inertias from 0.5 to 2 times the model's (60: 0.3 to 2 times, z 1 point higher;
+``docs/enhanced.md``)."""
+
+COG_Z_DAMPING = 200.0
+"""K_hv of the COG task's z row [1/s] in :func:`enhanced_gains` (``Gains.khv_z``; x keeps Table VI's 60): the z
+command is constant, so an overdamped z row costs no tracking and resists the motor-side z motion that RRC's added
+reference and the plate edges cause (``docs/enhanced.md``: z −3 to −5 points against 60)."""
+
+LOAD_RATE_CUTOFF = 10.0
+"""Cutoff [rad/s] of the pseudo-derivative of the inertial-load deflection (``base_acceleration``) that enters the
+links' rate estimate: at :data:`BASE_ACCELERATION_CUTOFF` it is the measured jerk and the robot falls."""
 
 
 LQG_WEIGHTS = (0.0, 1.0)
@@ -116,13 +127,14 @@ def enhanced_loop(robot: TwmmRobot, gains: Gains | None = None, rrc: bool = True
 
 
 def enhanced_gains(robot: TwmmRobot) -> Gains:
-    """The gains of the enhanced design: :func:`~wbc_twmm.gains.designed` with three changes.
+    """The gains of the enhanced design: :func:`~wbc_twmm.gains.designed` with four changes.
 
     - Body damping above ω_c = :data:`BODY_DAMPING_CORNER`, K_vd + K_vd,hf·s/(s + ω_c) with K_vd,hf =
       :data:`BODY_DAMPING_HF` (eq 40's damping where plate edges shake the body; the slow drive loop keeps its
       design).
     - RRC per joint by eq 20, K_r,k = 4/M_a,k with M_a,k the link-side inertia M_kk at the nominal pose (15.8, 37.8
       and 247 → capped at :data:`REACTION_GAIN_CAP`), instead of Table VI's 10.4 on every joint.
+    - The COG task's z row damped at K_hv,z = :data:`COG_Z_DAMPING` (``Gains.khv_z``).
     - The drive's position feedback K_px = :data:`DRIVE_POSITION_GAIN` (the paper controller's 15.5): the way back
       after an overshoot of the end no longer stalls short of the arrival band on a plant the model misjudges.
     """
@@ -130,7 +142,12 @@ def enhanced_gains(robot: TwmmRobot) -> Gains:
     inertia = robot.mass_matrix_diagonal(pose)[1:]
     kr = tuple(float(min(4.0 / m, REACTION_GAIN_CAP)) for m in inertia)
     return replace(
-        designed(robot), kvd_hf=BODY_DAMPING_HF, kvd_hf_corner=BODY_DAMPING_CORNER, kr=kr, kpx=DRIVE_POSITION_GAIN
+        designed(robot),
+        kvd_hf=BODY_DAMPING_HF,
+        kvd_hf_corner=BODY_DAMPING_CORNER,
+        kr=kr,
+        kpx=DRIVE_POSITION_GAIN,
+        khv_z=COG_Z_DAMPING,
     )
 
 
@@ -147,8 +164,9 @@ class EnhancedController(NotCopyable):
         link_side: the COG from the link-side angle estimate (module docstring).
         base_acceleration: the static deflection τ/K of the COG estimate counts the inertial load of the axle's
             horizontal acceleration R·θ̈w and the body's θ̈0, measured (the wheel encoder and the gyro,
-            pseudo-differentiated at :data:`BASE_ACCELERATION_CUTOFF`; rolling without slip); ``False``: gravity
-            and velocity terms only (eq 24's τint, as the paper's controller).
+            pseudo-differentiated at :data:`BASE_ACCELERATION_CUTOFF`; rolling without slip), and the links' rate
+            its pseudo-derivative at :data:`LOAD_RATE_CUTOFF`; ``False``: gravity and velocity terms only (eq 24's
+            τint, as the paper's controller).
         body_acceleration_feedforward: with ``cog_joints="arm"``, feed J_0·θ̈0 forward in the COG task.
         body_acceleration_cutoff: cutoff of the gyro's pseudo-derivative [rad/s].
         deflection_rate_cutoff: cutoff of the deflection's pseudo-derivative with ``link_side`` [rad/s].
@@ -199,6 +217,7 @@ class EnhancedController(NotCopyable):
         self.base_acceleration = bool(base_acceleration)
         self._axle_acc = PseudoDifferentiator(BASE_ACCELERATION_CUTOFF, ts, size=1)  # θ̈w [rad/s²] from θ̇w
         self._body_acc_slow = PseudoDifferentiator(BASE_ACCELERATION_CUTOFF, ts, size=1)  # of θ̇0 [rad/s²]
+        self._load_rate = PseudoDifferentiator(LOAD_RATE_CUTOFF, ts, size=3)  # of the load's deflection [rad/s]
         model = robot.model
         if cog_joints not in ("arm", "body+arm"):
             raise ValueError(f"cog_joints must be 'arm' or 'body+arm', got {cog_joints!r}")
@@ -258,8 +277,10 @@ class EnhancedController(NotCopyable):
         spring = tau_int + tau_reac if self.link_side else tau_int
         deflection = spring / self._stiffness
         link_rate = np.asarray(motor_rate) - self._deflection_rate.update_floats(deflection.tolist())
-        if self.base_acceleration:  # on the angle only: its rate is the measured jerk (with it the robot fell)
-            deflection = deflection + self._inertial_load(wheel_rate, rate0, nle) / self._stiffness
+        if self.base_acceleration:
+            load = self._inertial_load(wheel_rate, rate0, nle) / self._stiffness
+            deflection = deflection + load
+            link_rate = link_rate - self._load_rate.update_floats(load.tolist())
         link = np.asarray(angles) - deflection
         q, v = self._q, self._v
         q[self._q_cols] = (theta0, *link)
@@ -357,6 +378,7 @@ class EnhancedController(NotCopyable):
             self._body_acc,
             self._axle_acc,
             self._body_acc_slow,
+            self._load_rate,
             self._arm_dob,
             self._rtob,
             self._wheel_dob,

@@ -27,6 +27,9 @@ class Gains:
 
     Attributes:
         khp, khv: COG work-space PD (eq 33).
+        khv_z: K_hv of the COG's z row alone [1/s] (not in the paper); 0 (default): ``khv`` on both rows, as
+            eq 33. The COG's z command is constant, so a larger z damping costs no tracking (the enhanced
+            design's, ``docs/enhanced.md``).
         kpn, kvn: null-space joint PD per arm joint (eq 37).
         kr: reaction-torque feedback per arm joint (eq 37); zero disables RRC.
         kpd, kvd: passive-joint stabilisation through the wheel (eq 40).
@@ -56,6 +59,7 @@ class Gains:
 
     khp: float = 900.0
     khv: float = 60.0
+    khv_z: float = 0.0
     kpn: tuple[float, float, float] = (225.0, 225.0, 225.0)
     kvn: tuple[float, float, float] = (60.0, 60.0, 60.0)
     kr: tuple[float, float, float] = (10.4, 10.4, 10.4)
@@ -89,6 +93,8 @@ class Gains:
         for name in ("khp", "khv", "kp", "kv", "period", "differentiator_cutoff", "dob_cutoff", "rtob_cutoff"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"Gains.{name} must be positive, got {getattr(self, name)!r}")
+        if self.khv_z < 0.0:
+            raise ValueError(f"Gains.khv_z must be >= 0 (0: khv), got {self.khv_z!r}")
         if self.kvd_hf < 0.0 or self.kvd_hf_corner <= 0.0:
             raise ValueError(
                 f"Gains.kvd_hf must be non-negative and Gains.kvd_hf_corner positive, got {self.kvd_hf!r} and "
@@ -102,6 +108,11 @@ class Gains:
             raise ValueError("Gains.kpn, kvn and kr must be non-negative")
         if len(self.weights) != 4 or min(self.weights) <= 0.0:
             raise ValueError("Gains.weights must be four positive numbers (W of eq 30 over θ0..θ3)")
+
+    @property
+    def cog_damping(self) -> tuple[float, float]:
+        """K_hv of the COG task's (x, z) rows [1/s]: ``khv``, and ``khv_z`` where it is set."""
+        return (self.khv, self.khv_z or self.khv)
 
     def without_rrc(self) -> Gains:
         """The same gains with K_r = 0: the paper's baseline (line 4 of Figs 11-12)."""
