@@ -25,11 +25,12 @@ that the paper's controller lacks, and an output-feedback loop, all measured (``
 
 What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 8 rad/s
 (``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of
-:mod:`wbc_twmm.bound`), K_r per joint from eq 20 and a stiffer drive position loop (K_px, so that a robot the model
-misjudges does not stall short of its goal after overshooting it); and its COG estimate: the static deflection
-counts the inertial load of the base's measured accelerations (``base_acceleration``, issue item 1 in the form
-that works here). The numbers, and why the structural options are off by default (the arm-only task arrives later,
-the link-side COG rings more), are in ``docs/enhanced.md``.
+:mod:`wbc_twmm.bound`), K_r per joint from eq 20, the COG's z row damped on its own (``Gains.khv_z``) and a stiffer
+drive position loop (K_px, so that a robot the model misjudges does not stall short of its goal after overshooting
+it); and its COG estimate: the static deflection, and the links' rate, count the inertial load of the base's
+measured accelerations (``base_acceleration``, issue item 1 in the form that works here). The numbers, and why the
+structural options are off by default (the arm-only task arrives later, the link-side COG rings more), are in
+``docs/enhanced.md``.
 """
 
 from __future__ import annotations
