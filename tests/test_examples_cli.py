@@ -210,6 +210,8 @@ def test_entry_point_and_examples_answer_help(capsys, monkeypatch):
         done = subprocess.run(command, capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, done.stderr
         assert "COMMAND" in done.stdout
+    bad = subprocess.run([script, "run", "rough-floor", "--bogus"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--bogus" in bad.stderr  # the console script passes main's status through
     # The examples run as scripts (__main__, their folder first on sys.path), here in this process: a spawned
     # interpreter would only add the library's imports, which the two lines above and test_start_up_... cover.
     for example in ("rough_floor.py", "parameter_variation.py"):

@@ -966,6 +966,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _run(build_parser, argv)
 
 
+def console_main() -> NoReturn:
+    """The ``wbc-twmm`` console script: :func:`main` on ``sys.argv``, ended by :func:`exit_program`."""
+    exit_program(main())
+
+
 def _standalone(prog: str, description: str, add_arguments: Callable, argv: Sequence[str] | None) -> int:
     return _run(lambda: _Parser(prog=prog, description=description, configure=add_arguments), argv)
 
@@ -983,7 +988,7 @@ def paper_sim_main(argv: Sequence[str] | None = None) -> int:
 
 
 def exit_program(status: int) -> NoReturn:
-    """End a program that ran one command (the examples, ``python -m wbc_twmm.cli``) with exit status ``status``.
+    """End a program that ran one command (``wbc-twmm``, the examples, ``python -m wbc_twmm.cli``) with ``status``.
 
     ``raise SystemExit(status)``, after ``gc.freeze()``: the interpreter's teardown then skips collecting the
     reference cycles numba, scipy and matplotlib leave behind (0.5-1 s after a run; the process's memory goes back
