@@ -605,6 +605,13 @@ class TaskStack:
         bias = nle + mass[:, self._others] @ qdd[self._others] if len(self._others) else nle
         return mass, nle, bias
 
+    def _request_scale(self, residual: float) -> float:
+        """ε_k/ε = λ_k/λ = max(1, ‖r‖/(ε·q̈_max)) for a request of norm ``residual``.
+
+        The compiled kernels' ``eps_squared`` is the same formula on the fast path and the controller's fused tick.
+        """
+        return max(1.0, residual / (self.threshold * self.max_step))
+
     def _pinv(self, A: np.ndarray, level: _Level | None, residual: float = 0.0) -> np.ndarray:
         """W-weighted pseudo-inverse, damped for a level's step, exact (rank-truncated) when ``level`` is None.
 
@@ -613,7 +620,7 @@ class TaskStack:
         largest of σ/(σ² + λ_k²(1 − σ²/ε_k²)) over σ, and 1/σ ≤ 1/ε_k above ε_k; docs/tasks.md).
         """
         w_inv = None if self._unit_weights else self._w_inv
-        scale = max(1.0, residual / (self.threshold * self.max_step))
+        scale = self._request_scale(residual)
         lam, eps = self.damping * scale, self.threshold * scale
         pinv, damped = weighted_pinv(A, w_inv, lam, eps, exact=level is None)
         if level is not None and damped:
@@ -772,7 +779,7 @@ class TaskStack:
             b_all = np.concatenate([lv.b for lv in self.levels])
             scale = _objective_scale(A_all)
             # Damping λ scaled with the request like the analytic levels': ‖q̈‖_W ≤ (ε/2λ)·min(‖b‖/ε, max_step).
-            lam = self.damping * max(1.0, math.sqrt(float(b_all @ b_all)) / (self.threshold * self.max_step))
+            lam = self.damping * self._request_scale(math.sqrt(float(b_all @ b_all)))
             H, g = self._objective(A_all, b_all, scale, np.zeros(self.n), self._zero_forces, lam)
             z, ok, name = self._qps[0].solve(H, g, hard.E, hard.e, hard.C, hard.l, hard.u, hard.lb, hard.ub)
             if not ok:
