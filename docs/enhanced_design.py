@@ -54,6 +54,7 @@ from wbc_twmm.bound import (  # noqa: E402
     edge_system,
     linearise_plant,
     optimal_cost,
+    peak_currents,
     response,
     simulate_full_information,
     sliding,
@@ -133,7 +134,7 @@ def bound() -> dict:
     for effort in efforts:
         zx, kx = optimal_cost(system, (1.0, 0.0), effort, LIMITS)
         zz, kz = optimal_cost(system, (0.0, 1.0), effort, LIMITS)
-        peak = max(_peak_current(system, k) for k in (kx, kz))
+        peak = max(float(np.max(peak_currents(system, k) / LIMITS)) for k in (kx, kz))
         rows.append((effort, math.sqrt(zx[0]), math.sqrt(zz[1]), peak))
         print(
             f"| full information, effort {effort:.0e} | {rows[-1][1] * 1e3:.4f} | {rows[-1][2] * 1e3:.5f} |"
@@ -315,15 +316,6 @@ def lqg_loop(workers: int) -> None:
     for loop in ("none", *LOOPS):
         cells = [f"{p}: {windows[loop, p][0]:.4f} / {windows[loop, p][1]:.5f} ({windows[loop, p][2]})" for p in PLANTS]
         print(f"| window, {loop} | {' | '.join(cells)} |")
-
-
-def _peak_current(system, gain) -> float:
-    x, peak = system.x0.copy(), np.zeros(4)
-    closed = system.A - system.B @ gain
-    for _ in range(3000):
-        peak = np.maximum(peak, np.abs(gain @ x))
-        x = closed @ x
-    return float(np.max(peak / LIMITS))
 
 
 def _run(case: tuple[str, str, str]) -> dict:

@@ -51,3 +51,35 @@ def test_design_enhanced_refuses_the_body_angle_estimator_in_one_line(tmp_path, 
 def test_unknown_design_is_a_usage_error(run_cli):
     code, _, stderr = run_cli("run", "rough-floor", "--design", "magic")
     assert code == 2 and "--design" in stderr and stderr.count("\n") == 1
+
+
+def test_design_all_runs_the_three_designs_beside_the_bound(tmp_path, run_cli):
+    out = tmp_path / "all"
+    short = [w for w in SHORT if w != "--rrc-only"]
+    code, stdout, stderr = run_cli(*short, "--design", "all", "--out", str(out))
+    assert code == 0, stderr
+    for stem, design, rrc in (
+        ("without_rrc", "paper", False),
+        ("with_rrc", "paper", True),
+        ("enhanced", "enhanced", True),
+    ):
+        log = RunLog.load(out / f"{stem}.npz")
+        assert log.metadata["design"] == design and bool(log.metadata["rrc"]) is rrc
+    designs = json.loads((out / "summary.json").read_text())["designs"]
+    assert list(designs) == ["paper baseline", "paper + RRC", "enhanced", "bound"]
+    assert designs["paper baseline"]["edge_ratio"] == {"x": 1.0, "z": 1.0}
+    assert "vibration_change_percent" not in designs["bound"]  # the bound is a linear computation, not a run
+    for axis in "xz":  # the full-information optimum is below every linear controller (the Riccati solution)
+        assert designs["bound"]["edge_ratio"][axis] < min(
+            designs[d]["edge_ratio"][axis] for d in designs if d != "bound"
+        )
+    header = next(line for line in stdout.splitlines() if line.split()[-1:] == ["bound"])
+    assert header.split()[:2] == ["paper", "baseline"] and "plate edge, linearised" in stdout
+
+
+@pytest.mark.parametrize("option", [["--no-rrc"], ["--kvd-hf", "30"], ["--accelerometer", "0.1"]])
+def test_design_all_refuses_options_that_pick_runs_or_gains(tmp_path, run_cli, option):
+    out = tmp_path / "refused"
+    code, stdout, stderr = run_cli("run", "rough-floor", "--design", "all", *option, "--out", str(out))
+    assert code == 2 and option[0] in stderr and "--design all" in stderr and stderr.count("\n") == 1
+    assert not out.exists()

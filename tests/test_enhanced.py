@@ -16,11 +16,14 @@ from scipy.signal import butter, freqz
 
 from wbc_twmm import load_robot
 from wbc_twmm.bound import (
+    BOUND_EFFORTS,
     closed_loop_cost,
     edge_system,
+    full_information_bound,
     high_pass_filter,
     linearise_plant,
     optimal_cost,
+    peak_currents,
     rigid_path_height,
     sliding,
 )
@@ -169,6 +172,20 @@ def test_full_information_bound_is_below_every_controller(edge):
     assert bound_tight[0] < bound_loose[0]
     for make in (lambda _: WholeBodyController(NOMINAL, rrc=False), lambda _: EnhancedController(NOMINAL)):
         assert bound_tight[0] < closed_loop_cost(make, plant_robot)[0]
+
+
+def test_the_bound_takes_the_least_effort_whose_currents_stay_within_the_limits(edge):
+    """full_information_bound: within the limits at its effort, over them at the next smaller one (the currents of
+    u = −K·x run over the edge's response), and an error when no effort fits (limits of 1 mA)."""
+    _, _, system = edge
+    bound = full_information_bound(system, LIMITS)
+    assert bound.peak_current <= 1.0
+    smaller = max(e for e in BOUND_EFFORTS if e < bound.effort)
+    gains = [optimal_cost(system, w, smaller, LIMITS)[1] for w in ((1.0, 0.0), (0.0, 1.0))]
+    assert max(float(np.max(peak_currents(system, k) / LIMITS)) for k in gains) > 1.0
+    np.testing.assert_allclose(bound.cost[0], optimal_cost(system, (1.0, 0.0), bound.effort, LIMITS)[0][0])
+    with pytest.raises(ValueError, match="exceeds the current limits"):
+        full_information_bound(system, np.full(4, 1e-3), efforts=(1e-4, 1e-6))
 
 
 def _growth_of_arm_mode(make):

@@ -294,6 +294,55 @@ def optimal_cost(
     return (z**2).sum(axis=0), K
 
 
+BOUND_EFFORTS = tuple(10.0**-k for k in range(4, 13))
+"""Effort weights :func:`full_information_bound` tries, 1e-4 down to 1e-12 (below, the Riccati solver fails)."""
+
+
+@dataclass(frozen=True)
+class FullInformationBound:
+    """The full-information bound at the least effort whose currents stay within their limits.
+
+    Attributes:
+        cost: Σ z² per edge [m²·tick] of the x-optimal controller in x and of the z-optimal one in z.
+        effort: the effort weight R/diag(1/I_max²) they use.
+        peak_current: the larger of their peak currents over the edge's response, relative to the limits (≤ 1).
+    """
+
+    cost: np.ndarray
+    effort: float
+    peak_current: float
+
+
+def peak_currents(system: EdgeSystem, gain: np.ndarray, ticks: int = 3000) -> np.ndarray:
+    """The largest |u| per input [A] of u = −K·x over the edge's response (the first ``ticks`` periods)."""
+    x, peak = system.x0.copy(), np.zeros(gain.shape[0])
+    closed = system.A - system.B @ gain
+    for _ in range(ticks):
+        peak = np.maximum(peak, np.abs(gain @ x))
+        x = closed @ x
+    return peak
+
+
+def full_information_bound(
+    system: EdgeSystem, limits: np.ndarray, efforts: tuple[float, ...] = BOUND_EFFORTS
+) -> FullInformationBound:
+    """The x- and z-optimal costs (:func:`optimal_cost`) at the least of ``efforts`` with the currents in ``limits``.
+
+    Raises:
+        ValueError: no effort keeps both optimal controllers' peak currents within the limits.
+    """
+    limits = np.asarray(limits, dtype=float)
+    best = None
+    for effort in sorted(efforts, reverse=True):
+        (cost_x, gain_x), (cost_z, gain_z) = (optimal_cost(system, w, effort, limits) for w in ((1.0, 0.0), (0.0, 1.0)))
+        peak = max(float(np.max(peak_currents(system, k) / limits)) for k in (gain_x, gain_z))
+        if peak <= 1.0:
+            best = FullInformationBound(np.array([cost_x[0], cost_z[1]]), effort, peak)
+    if best is None:
+        raise ValueError(f"full_information_bound: every effort in {efforts} exceeds the current limits {limits}")
+    return best
+
+
 def response(system: EdgeSystem, A_closed: np.ndarray, ticks: int = 20000) -> np.ndarray:
     """The filtered COG error (G_x, G_z) [m] of a closed loop x[k+1] = A_closed·x[k] from the edge, per tick."""
     if A_closed.shape != system.A.shape:

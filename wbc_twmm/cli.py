@@ -5,7 +5,7 @@
     wbc-twmm run rough-floor [--out DIR] [--plates X0:LEN:THICK,...] [--duration S] [--method paper|nullspace|qp]
                              [--no-rrc | --rrc-only] [--view] [--seed N] [--noise] [--no-progress]
                              [--kvd-hf K] [--kvd-hf-corner W] [--accelerometer H] [--body-angle-crossover W]
-                             [--design paper|enhanced]
+                             [--design paper|enhanced|all]
     wbc-twmm run paper-sim   [--out DIR] [--lines 1,2,3,4] [--duration S] [--method ...] [--no-progress]
     wbc-twmm replay LOG.npz  [--out FILE.html] [--fps F] [--serve] [--port N]
     wbc-twmm plot LOG.npz [LOG.npz ...] [--out DIR]
@@ -66,6 +66,13 @@ ACCELEROMETER_CROSSOVER = 0.5
 
 ROUGH_FLOOR_RUNS = (("with_rrc", "with RRC", True), ("without_rrc", "without RRC", False))
 """(file stem, label, rrc) of the rough-floor study's two runs."""
+
+DESIGN_RUNS = (
+    ("without_rrc", "paper baseline", "paper", False),
+    ("with_rrc", "paper + RRC", "paper", True),
+    ("enhanced", "enhanced", "enhanced", True),
+)
+"""(file stem, label, design, rrc) of ``run rough-floor --design all``: the designs side by side (issue #17)."""
 
 BENCHMARKS = {"plant": "plant_step.py", "controller": "controller_tick.py", "stack": "stack_tick.py"}
 """``bench --only`` name -> script in the repository's ``bench/`` folder."""
@@ -268,11 +275,13 @@ def _add_rough_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--design",
-        choices=DESIGNS,
+        choices=(*DESIGNS, "all"),
         default="paper",
         help="the controller: 'paper' (the paper's, WholeBodyController with the designed gains) or 'enhanced' "
         "(beyond the paper: EnhancedController with enhanced_gains, docs/enhanced.md; --method does not apply; "
-        "the gain options below modify the chosen design's gains) (default: %(default)s)",
+        "the gain options below modify the chosen design's gains); 'all': the paper baseline, the paper with RRC "
+        "and the enhanced design, each with its own gains, side by side with the full-information bound "
+        "(default: %(default)s)",
     )
     p.add_argument(
         "--kvd-hf",
@@ -505,6 +514,13 @@ def _rough_floor_gains(args: argparse.Namespace) -> Any:
     from .gains import designed
     from .model import load_robot
 
+    if args.design == "all":
+        gain_options = ("kvd_hf", "kvd_hf_corner", "accelerometer", "body_angle_crossover")
+        given = [f"--{k.replace('_', '-')}" for k in gain_options if getattr(args, k) is not None]
+        given += ["--no-rrc"] * args.no_rrc + ["--rrc-only"] * args.rrc_only
+        if given:
+            raise UsageError(f"argument {given[0]}: not with --design all (each design runs with its own gains)")
+        return None
     if args.design == "enhanced" and (args.accelerometer is not None or args.body_angle_crossover is not None):
         given = "--accelerometer" if args.accelerometer is not None else "--body-angle-crossover"
         raise UsageError(
@@ -548,10 +564,11 @@ def _check_duration(duration: float, gains: Any, plant: Any) -> None:
         raise UsageError(f"argument --duration: {err}") from None
 
 
-def _rough_floor_files() -> set[str]:
+def _rough_floor_files(design: str = "paper") -> set[str]:
     from .plots import ROUGH_FLOOR_FIGURES
 
-    logs = {f"{stem}{suffix}" for stem, _, _ in ROUGH_FLOOR_RUNS for suffix in (".npz", ".json")}
+    stems = [r[0] for r in (DESIGN_RUNS if design == "all" else ROUGH_FLOOR_RUNS)]
+    logs = {f"{stem}{suffix}" for stem in stems for suffix in (".npz", ".json")}
     return logs | {f"{stem}.png" for stem in ROUGH_FLOOR_FIGURES} | {"summary.json", "replay.html"}
 
 
@@ -609,11 +626,11 @@ def run_rough_floor(args: argparse.Namespace) -> int:
     """The rough-floor study (``run rough-floor`` and ``examples/rough_floor.py``); see the module docstring."""
     from dataclasses import asdict
 
-    outputs = _output_set(args.out, "rough_floor", _rough_floor_files())
+    outputs = _output_set(args.out, "rough_floor", _rough_floor_files(args.design))
     with outputs:
         from .model import load_robot
         from .plant import Plant, SensorParams
-        from .report import compare_rrc, format_table, run_metrics
+        from .report import compare_designs, compare_rrc, format_design_comparison, format_table, run_metrics
         from .scenarios import rough_floor
         from .terrain import Terrain
         from .terrain import rough_floor as default_rough_floor
@@ -625,14 +642,18 @@ def run_rough_floor(args: argparse.Namespace) -> int:
             gains = _rough_floor_gains(args)
             plant = Plant(load_robot(), terrain=terrain, sensors=sensors)
         _check_duration(args.duration, gains, plant)
-        runs = [r for r in ROUGH_FLOOR_RUNS if not (args.no_rrc and r[2]) and not (args.rrc_only and not r[2])]
+        if args.design == "all":
+            runs = list(DESIGN_RUNS)
+        else:
+            chosen = [r for r in ROUGH_FLOOR_RUNS if not (args.no_rrc and r[2]) and not (args.rrc_only and not r[2])]
+            runs = [(stem, label, args.design, rrc) for stem, label, rrc in chosen]
         folder = outputs.path
         viewer = _open_viewer(terrain) if args.view else None
         if viewer is not None:
             from .viewer import live_view_callback
         logs = {}
         try:
-            for stem, label, rrc in runs:
+            for stem, label, design, rrc in runs:
                 log = rough_floor(
                     rrc=rrc,
                     plates=terrain,
@@ -642,7 +663,7 @@ def run_rough_floor(args: argparse.Namespace) -> int:
                     sensors=sensors,
                     progress=label if args.progress else False,
                     on_tick=None if viewer is None else live_view_callback(viewer),
-                    design=args.design,
+                    design=design,
                 )
                 log.metadata.update({"label": label, "sensors": asdict(sensors), "noise": args.noise})
                 log.save(folder / stem)
@@ -656,9 +677,13 @@ def run_rough_floor(args: argparse.Namespace) -> int:
                 "method": args.method,
                 "terrain": terrain.as_list(),
                 "sensors": asdict(sensors),
-                "runs": {stem: results[label] for stem, label, _ in runs},
+                "runs": {stem: results[label] for stem, label, _, _ in runs},
             }
-            if len(results) == 2:
+            if args.design == "all":
+                comparison = compare_designs(results, _edge_costs(args.method))
+                print(format_design_comparison(comparison))
+                summary["designs"] = comparison
+            elif len(results) == 2:
                 comparison = compare_rrc(results["with RRC"], results["without RRC"])
                 summary.update(comparison)
                 reduction = comparison["vibration_reduction_percent"]
@@ -672,7 +697,7 @@ def run_rough_floor(args: argparse.Namespace) -> int:
             from .viewer import save_log_replay
 
             rough_floor_figures(logs, folder)
-            replayed = logs.get("with RRC") or next(iter(logs.values()))
+            replayed = logs.get("enhanced") or logs.get("with RRC") or next(iter(logs.values()))
             save_log_replay(replayed, folder / "replay.html", terrain)
             _commit(outputs)
             if viewer is not None and viewer.is_open and sys.stdin.isatty():
@@ -681,6 +706,33 @@ def run_rough_floor(args: argparse.Namespace) -> int:
             if viewer is not None:
                 viewer.close()
     return 0
+
+
+def _edge_costs(method: str) -> dict:
+    """Per-edge RMS (x, z) [m·√tick] of the three designs' linearised loops and of the full-information bound.
+
+    One 5 mm plate edge at 0.6 m/s on the nominal plant in the driving regime (:func:`wbc_twmm.bound.sliding`),
+    the currents within the motors' limits (:func:`wbc_twmm.bound.full_information_bound`); ``docs/enhanced.md``.
+    """
+    import numpy as np
+
+    from .bound import closed_loop_cost, edge_system, full_information_bound, linearise_plant, sliding
+    from .controller import WholeBodyController
+    from .enhanced import EnhancedController
+    from .model import load_robot
+
+    robot = load_robot()
+    plant = sliding(robot)
+    makers = {
+        "paper baseline": lambda _: WholeBodyController(robot, rrc=False, method=method),
+        "paper + RRC": lambda _: WholeBodyController(robot, method=method),
+        "enhanced": lambda _: EnhancedController(robot),
+    }
+    costs = {label: np.sqrt(closed_loop_cost(make, plant)) for label, make in makers.items()}
+    p = robot.params
+    limits = np.array([*(a.current_limit for a in p.arm), p.wheel_motor.current_limit])
+    costs["bound"] = np.sqrt(full_information_bound(edge_system(linearise_plant(plant), plant), limits).cost)
+    return costs
 
 
 def run_paper_sim(args: argparse.Namespace) -> int:

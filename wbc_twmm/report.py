@@ -5,6 +5,8 @@ Shared by the ``wbc-twmm`` command, the scripts under ``docs/`` and the tests:
 - :func:`run_metrics`: :func:`wbc_twmm.scenarios.metrics` of a run plus how far it got and how it ended;
 - :func:`compare_rrc`: the vibration reduction by resonance ratio control [%] (paper Section VII) and the arrival;
 - :func:`format_table`: the plain-text table ``wbc-twmm run`` prints (one column per run);
+- :func:`compare_designs`, :func:`format_design_comparison`: the paper baseline, the paper with RRC, the enhanced
+  design and the full-information bound side by side (``run rough-floor --design all``, issue #17);
 - :func:`json_ready`: NaN and infinities as ``null``, numpy scalars as numbers (``summary.json`` is strict JSON).
 """
 
@@ -17,7 +19,7 @@ import numpy as np
 from .logs import RunLog, finite_prefix
 from .scenarios import metrics
 
-__all__ = ["compare_rrc", "format_table", "json_ready", "run_metrics"]
+__all__ = ["compare_designs", "compare_rrc", "format_design_comparison", "format_table", "json_ready", "run_metrics"]
 
 _COMPARED = ("vibration_x", "vibration_z", "arrival_time")
 
@@ -117,6 +119,65 @@ def format_table(results: dict[str, dict]) -> str:
     for label in labels:
         if results[label]["status"] != "completed":
             lines.append(f"{label}: {results[label]['status']}: {results[label]['status_detail']}")
+    return "\n".join(lines)
+
+
+BASELINE = "paper baseline"
+"""The label of the run the designs are compared against (the paper's controller without RRC)."""
+
+
+def compare_designs(results: dict[str, dict], edge_rms: dict[str, np.ndarray]) -> dict:
+    """Each design against the paper baseline: its runs' vibration change [%] and its plate-edge cost ratio.
+
+    Args:
+        results: label -> :func:`run_metrics`, with :data:`BASELINE` among them.
+        edge_rms: label -> per-edge RMS (x, z) [m·√tick] of the linearised closed loop under one plate edge
+            (:func:`wbc_twmm.bound.closed_loop_cost`, square-rooted), for the runs' labels and ``"bound"`` (the
+            full-information bound, :func:`wbc_twmm.bound.full_information_bound`).
+
+    Returns:
+        label -> ``{"vibration_change_percent": {"x", "z"} (runs only), "edge_ratio": {"x", "z"}}``: a change is
+        100·(run/baseline − 1), an edge ratio the label's per-edge RMS over the baseline's.
+
+    Raises:
+        ValueError: no :data:`BASELINE` among ``results`` or ``edge_rms``.
+    """
+    if BASELINE not in results or BASELINE not in edge_rms:
+        raise ValueError(f"compare_designs: needs the {BASELINE!r} run and its edge cost")
+    base, base_edge = results[BASELINE], np.asarray(edge_rms[BASELINE], dtype=float)
+    out: dict = {}
+    for label in dict.fromkeys([*results, *edge_rms]):
+        row: dict = {}
+        if label in results:
+            row["vibration_change_percent"] = {
+                axis: 100.0 * (results[label][f"vibration_{axis}"] / base[f"vibration_{axis}"] - 1.0)
+                if base[f"vibration_{axis}"] > 0.0
+                else float("nan")
+                for axis in "xz"
+            }
+        if label in edge_rms:
+            ratio = np.asarray(edge_rms[label], dtype=float) / base_edge
+            row["edge_ratio"] = {"x": float(ratio[0]), "z": float(ratio[1])}
+        out[label] = row
+    return out
+
+
+def format_design_comparison(comparison: dict) -> str:
+    """The designs side by side (:func:`compare_designs`): vibration change of the runs and plate-edge ratio."""
+    labels = list(comparison)
+    width = 46
+    columns = [max(18, len(label) + 2) for label in labels]
+    lines = [f"{'':<{width}}" + "".join(f"{label:>{w}}" for label, w in zip(labels, columns, strict=True))]
+    for key, name, fmt in (
+        ("vibration_change_percent", "vibration x / z vs paper baseline [%]", "+.1f"),
+        ("edge_ratio", "plate edge, linearised: x / z (baseline = 1)", ".4f"),
+    ):
+        cells = []
+        for label, w in zip(labels, columns, strict=True):
+            value = comparison[label].get(key)
+            text = "-" if value is None else f"{format(value['x'], fmt)} / {format(value['z'], fmt)}"
+            cells.append(f"{text:>{w}}")
+        lines.append(f"{name:<{width}}" + "".join(cells))
     return "\n".join(lines)
 
 
