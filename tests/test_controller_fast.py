@@ -110,3 +110,14 @@ def test_a_controller_is_not_copied_silently(copier):
     for controller in (WholeBodyController(load_robot()), EnhancedController(load_robot())):
         with pytest.raises(TypeError, match="load_state_vector"):
             copier(controller)
+
+
+@pytest.mark.parametrize("make", [WholeBodyController, EnhancedController], ids=["paper", "enhanced"])
+def test_the_controllers_start_without_a_transient(make):
+    """Switched on standing on a flat floor, the first tick calibrates τint from the holding currents and must use
+    it at once: with the first tick's RTOB input and link estimate uncalibrated, the COG kicked by 106 µm
+    (enhanced) and 6 µm (paper) within 0.25 s. Calibrated, it stays within 2 µm (measured 0.04 and 1.1 µm)."""
+    robot = load_robot()
+    log = simulate(Plant(robot), make(robot), 0.3)
+    error = log.arrays["cog"] - log.arrays["cog_cmd"]
+    assert log.status == "completed" and np.abs(error).max() < 2e-6

@@ -319,9 +319,11 @@ class WholeBodyController(NotCopyable):
             _sensor_arrays(m)  # raises, naming the channel, for a non-finite value
             raise dog.fault(code, m)
         model = self._model
-        k.links(pin.nonLinearEffects(model, self._nle_data, q, v), B, ix, q)
+        nle = pin.nonLinearEffects(model, self._nle_data, q, v)
+        k.links(nle, B, ix, q)
         if B[k.S_STARTED] == 0.0:
             self._start(m)
+            k.links(nle, B, ix, q)  # this tick too: τint and the links' estimate start calibrated
         data = self._jac_data
         jac = pin.jacobianSubtreeCenterOfMass(model, data, q, self._body)
         origin_jac = pin.getJointJacobian(model, data, self._body, pin.LOCAL_WORLD_ALIGNED)

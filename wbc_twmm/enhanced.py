@@ -273,6 +273,7 @@ class EnhancedController(NotCopyable):
         nle = tau_int - self._calibration  # eq 24's terms at this pose (the start-up calibration below moves τint)
         if not self._started:
             self._start(m, tau_int)
+            tau_int = nle + self._calibration  # this tick too: the RTOB and the deflection start calibrated
         tau_dis = self._arm_dob.update_floats(currents, motor_rate)
         tau_reac = np.array(self._rtob.update_floats(currents, motor_rate, tau_int.tolist()))
         spring = tau_int + tau_reac if self.link_side else tau_int
