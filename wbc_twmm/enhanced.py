@@ -84,13 +84,13 @@ accelerations (``base_acceleration``; ``docs/enhanced.md``)."""
 REACTION_GAIN_CAP = 100.0
 """Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, near the RRC loop's instability at
 the sampling rate (between 250 and 300 in the certificate); 100 keeps a factor of 2.5 there, and the certificate
-stable with the joint 2-3 rotor inertias from 0.5 to 2 times the model's (60: 0.3 to 2 times, z 1 point higher;
-``docs/enhanced.md``)."""
+stable with the joint 2-3 rotor inertias from 0.45 to 3 times the model's (at 60: from 0.3 times, and about one point
+less z reduction; ``docs/enhanced.md``)."""
 
 COG_Z_DAMPING = 200.0
 """K_hv of the COG task's z row [1/s] in :func:`enhanced_gains` (``Gains.khv_z``; x keeps Table VI's 60): the z
 command is constant, so an overdamped z row costs no tracking and resists the motor-side z motion that RRC's added
-reference and the plate edges cause (``docs/enhanced.md``: z −3 to −5 points against 60)."""
+reference and the plate edges cause (``docs/enhanced.md``: z −1 to −3 points against 60)."""
 
 LOAD_RATE_CUTOFF = 10.0
 """Cutoff [rad/s] of the pseudo-derivative of the inertial-load deflection (``base_acceleration``) that enters the
