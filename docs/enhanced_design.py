@@ -3,6 +3,7 @@
 Run: python docs/enhanced_design.py [--skip-runs] [--skip-bound] [--skip-certificate] [--output-feedback]
 [--lqg-loop] [--edge-windows] [--seeds 100 101 102] [--workers 2]
 or: python docs/enhanced_design.py --held-out 1 2 3 [--held-out-plants nominal heavier longer]
+or: python docs/enhanced_design.py --sweep-compare PAPER/rows.csv ENHANCED/rows.csv
 (about 15 min of CPU with the runs; the certificate and the bound alone take about 2 min; --output-feedback alone
 about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min)
 
@@ -30,6 +31,8 @@ about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min)
    limits and the contact's normal force.
 7. ``--held-out SEED ...``: only the acceptance on those random floors (x and z halved, within 2 cm of 3.8 m, no
    later than the paper with RRC), one row per floor, and the median and worst z change.
+8. ``--sweep-compare``: the same acceptance per plant from the rows of ``wbc-twmm sweep
+   examples/rough_floor_study.toml`` and ``wbc-twmm sweep examples/enhanced_study.toml``.
 
 Figures go to docs/figures/enhanced_*.png.
 """
@@ -404,6 +407,48 @@ def held_out(seeds: list[int], plants: list[str], workers: int) -> None:
     print(f"z change: median {np.median(z_changes):+.1%}, worst {max(z_changes):+.1%}")
 
 
+def sweep_compare(paper_rows: Path, enhanced_rows: Path) -> None:
+    """The acceptance per plant from two sweeps' rows.csv: examples/rough_floor_study.toml (the paper's controller
+    with and without RRC) and examples/enhanced_study.toml (the enhanced design), case by case."""
+    import csv
+
+    def read(path: Path) -> dict:
+        return {(r["variant"], r["floor.seed"], r["rrc"]): r for r in csv.DictReader(path.open())}
+
+    paper, enhanced = read(paper_rows), read(enhanced_rows)
+    print("\n## The sweeps compared (the same floors and plants)")
+    print(
+        "| plant | met | z change: median / worst | x change: worst | not met: seed (x / z, final [m], arrival [s]) |"
+    )
+    print("| --- | ---: | ---: | ---: | --- |")
+    for variant in dict.fromkeys(k[0] for k in enhanced):
+        seeds = sorted({k[1] for k in enhanced if k[0] == variant}, key=int)
+        dx, dz, missed = [], [], []
+        for seed in seeds:
+            base, rrc, new = (
+                paper[variant, seed, "False"],
+                paper[variant, seed, "True"],
+                enhanced[variant, seed, "True"],
+            )
+            x, z = (float(new[f"vibration_{a}"]) / float(base[f"vibration_{a}"]) - 1.0 for a in "xz")
+            arrival, rrc_arrival = (float(r["arrival_time"] or "nan") for r in (new, rrc))
+            dx.append(x)
+            dz.append(z)
+            if not (
+                new["status"] == "completed"
+                and max(x, z) <= -0.5
+                and abs(float(new["distance"]) - 3.8) < 0.02
+                and arrival <= rrc_arrival
+            ):
+                missed.append(
+                    f"{seed} ({x:+.1%} / {z:+.1%}, {float(new['distance']):.3f}, {arrival:.2f} / RRC {rrc_arrival:.2f})"
+                )
+        print(
+            f"| {variant} | {len(seeds) - len(missed)}/{len(seeds)} | {np.median(dz):+.1%} / {max(dz):+.1%} |"
+            f" {max(dx):+.1%} | {'; '.join(missed)} |"
+        )
+
+
 EDGE_BINS = ((-0.02, 0.03), (0.03, 0.1), (0.1, 0.3))
 """Windows after each edge event [s]: the corner met (or the far edge passed), the first cycle, the ringing."""
 Z_BANDS = ((1, 3), (3, 6), (6, 9), (9, 15), (15, 40))
@@ -480,8 +525,18 @@ def main() -> None:
         "--held-out", type=int, nargs="+", metavar="SEED", help="only the acceptance survey on these random floors"
     )
     parser.add_argument("--held-out-plants", nargs="+", default=["nominal"], choices=list(PLANTS))
+    parser.add_argument(
+        "--sweep-compare",
+        nargs=2,
+        type=Path,
+        metavar=("PAPER_ROWS", "ENHANCED_ROWS"),
+        help="only the acceptance per plant from the two sweeps' rows.csv",
+    )
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
+    if args.sweep_compare:
+        sweep_compare(*args.sweep_compare)
+        return
     if args.held_out:
         held_out(args.held_out, args.held_out_plants, args.workers)
         return
