@@ -275,8 +275,7 @@ def test_the_deflection_model_counts_the_inertial_load_of_a_measured_base_accele
     controller = EnhancedController(robot)
     pose, a, alpha = np.array([0.03, 0.5, -1.2, 0.2]), 0.8, -1.5  # [rad], [m/s²], [rad/s²]
     angles = pose[1:].tolist()
-    tau_int = controller._interactive_torque(pose[0], 0.0, angles, [0.0, 0.0, 0.0])  # the pose, at rest
-    nle = tau_int - controller._calibration
+    nle = controller._rigid_torque(pose[0], 0.0, angles, [0.0, 0.0, 0.0])  # the pose, at rest
     period, radius = controller.gains.period, robot.rolling_radius  # the axle rolls on the loaded tyre's radius
     for k in range(2000):  # 2 s: 100 time constants of the 50 rad/s pseudo-derivatives
         load = controller._inertial_load(a / radius * k * period, alpha * k * period, nle)

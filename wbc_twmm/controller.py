@@ -320,10 +320,9 @@ class WholeBodyController(NotCopyable):
             raise dog.fault(code, m)
         model = self._model
         nle = pin.nonLinearEffects(model, self._nle_data, q, v)
-        k.links(nle, B, ix, q)
         if B[k.S_STARTED] == 0.0:
-            self._start(m)
-            k.links(nle, B, ix, q)  # this tick too: τint and the links' estimate start calibrated
+            self._start(m, nle)
+        k.links(nle, B, ix, q)  # after the start-up: this tick's τint and link estimate are calibrated too
         data = self._jac_data
         jac = pin.jacobianSubtreeCenterOfMass(model, data, q, self._body)
         origin_jac = pin.getJointJacobian(model, data, self._body, pin.LOCAL_WORLD_ALIGNED)
@@ -386,7 +385,7 @@ class WholeBodyController(NotCopyable):
         """
         np.take(self._buffer, self._log_index, out=row)
 
-    def _start(self, m: Measurement) -> None:
+    def _start(self, m: Measurement, nle: np.ndarray) -> None:
         """First tick: calibrate τint's static error and start the observers at rest with the measured currents.
 
         The robot is switched on at rest, so the motors' holding torques Ktn·I are the links' true static load
@@ -396,7 +395,7 @@ class WholeBodyController(NotCopyable):
         """
         k, B = self._k, self._buffer
         held = self._arm_kt * np.asarray(m.arm_currents, dtype=float)
-        B[k.block("S_CALIBRATION")] = held - B[k.TAU_INT : k.TAU_INT + 3]
+        B[k.block("S_CALIBRATION")] = held - nle[self.robot.v_arm]  # nle: the rigid model's torques, all joints
         self._arm_dob.reset(0.0, held)
         self._rtob.reset(0.0, 0.0)
         B[k.S_RTOB_PRIMED] = 0.0

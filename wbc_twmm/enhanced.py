@@ -269,11 +269,10 @@ class EnhancedController(NotCopyable):
         g = self.gains
         if g.kpa != 0.0 or g.kia != 0.0:
             drive = self._wheel.demand(wheel_angle, wheel_rate, drive)
-        tau_int = self._interactive_torque(theta0, rate0, angles, motor_rate)
-        nle = tau_int - self._calibration  # eq 24's terms at this pose (the start-up calibration below moves τint)
+        nle = self._rigid_torque(theta0, rate0, angles, motor_rate)
         if not self._started:
-            self._start(m, tau_int)
-            tau_int = nle + self._calibration  # this tick too: the RTOB and the deflection start calibrated
+            self._start(m, nle)
+        tau_int = nle + self._calibration  # eq 24's known torque (after the start-up: calibrated on this tick too)
         tau_dis = self._arm_dob.update_floats(currents, motor_rate)
         tau_reac = np.array(self._rtob.update_floats(currents, motor_rate, tau_int.tolist()))
         spring = tau_int + tau_reac if self.link_side else tau_int
@@ -321,17 +320,20 @@ class EnhancedController(NotCopyable):
         self._lqg.advance(np.array([*total, wheel_current]))
         return total
 
-    def _interactive_torque(self, theta0: float, rate0: float, angles: list[float], rate: list[float]) -> np.ndarray:
-        """τint at the motor angles (eq 24's known torque, nominal rigid model) plus the start-up calibration."""
+    def _rigid_torque(self, theta0: float, rate0: float, angles: list[float], rate: list[float]) -> np.ndarray:
+        """The nominal rigid model's gravity and velocity torques on the arm joints at the motor angles [N·m].
+
+        Eq 24's τint is this plus the start-up calibration (:meth:`_start`).
+        """
         q, v = self._q, self._v
         q[self._q_cols] = (theta0, *angles)
         v[self._v_cols] = (rate0, *rate)
-        return pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self._v_arm] + self._calibration
+        return pin.nonLinearEffects(self.robot.model, self._nle_data, q, v)[self._v_arm].copy()
 
     def _inertial_load(self, wheel_rate: float, body_rate: float, nle: np.ndarray) -> np.ndarray:
         """The arm joints' share of M·a for the measured base accelerations a = (ẍ = R·θ̈w, θ̈0) [N·m].
 
-        rnea(q, q̇, a) − nle(q, q̇) = M(q)·a at the motor-side pose :meth:`_interactive_torque` left in ``_q``, ``_v``
+        rnea(q, q̇, a) − nle(q, q̇) = M(q)·a at the motor-side pose :meth:`_rigid_torque` left in ``_q``, ``_v``
         (``nle``: its arm rows there): the spring torque the links need on top of τint to follow an accelerating
         base rigidly.
         """
@@ -352,10 +354,10 @@ class EnhancedController(NotCopyable):
         self._cog_task.set_target(target, rate, feedforward)
         return target
 
-    def _start(self, m: Measurement, tau_int: np.ndarray) -> None:
+    def _start(self, m: Measurement, nle: np.ndarray) -> None:
         """First tick: the holding torques calibrate τint (as the paper's controller does) and start the observers."""
         held = self._arm_kt * m.arm_currents
-        self._calibration = held - (tau_int - self._calibration)
+        self._calibration = held - nle
         self._arm_dob.reset(0.0, held)
         self._rtob.reset(0.0, 0.0)
         self._wheel_dob.reset(0.0, self._wheel_kt * m.wheel_current)
