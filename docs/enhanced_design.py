@@ -54,6 +54,7 @@ from wbc_twmm import load_robot  # noqa: E402
 from wbc_twmm.balance import DriveProfile, cog_lean_per_acceleration  # noqa: E402
 from wbc_twmm.bound import (  # noqa: E402
     closed_loop_cost,
+    current_limits,
     edge_system,
     linearise_plant,
     optimal_cost,
@@ -84,7 +85,7 @@ PLANTS = {"nominal": nominal, "heavier": heavier, "longer": longer}
 DESIGNS = {"paper baseline": ("paper", False), "paper + RRC": ("paper", True), "enhanced": ("enhanced", True)}
 FIGURES = Path(__file__).resolve().parent / "figures"
 NOMINAL = load_robot()
-LIMITS = np.array([a.current_limit for a in NOMINAL.params.arm] + [NOMINAL.params.wheel_motor.current_limit])
+LIMITS = current_limits(NOMINAL)
 
 
 def controller(design: str, drive=None):

@@ -294,6 +294,12 @@ def optimal_cost(
     return (z**2).sum(axis=0), K
 
 
+def current_limits(robot: TwmmRobot) -> np.ndarray:
+    """The amplifiers' current limits [A] in the order of the plant's inputs: arm motors 1-3, then the wheel."""
+    p = robot.params
+    return np.array([*(a.current_limit for a in p.arm), p.wheel_motor.current_limit])
+
+
 BOUND_EFFORTS = tuple(10.0**-k for k in range(4, 13))
 """Effort weights :func:`full_information_bound` tries, 1e-4 down to 1e-12 (below, the Riccati solver fails)."""
 

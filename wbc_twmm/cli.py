@@ -716,7 +716,7 @@ def _edge_costs(method: str) -> dict:
     """
     import numpy as np
 
-    from .bound import closed_loop_cost, edge_system, full_information_bound, linearise_plant, sliding
+    from .bound import closed_loop_cost, current_limits, edge_system, full_information_bound, linearise_plant, sliding
     from .controller import WholeBodyController
     from .enhanced import EnhancedController
     from .model import load_robot
@@ -729,9 +729,8 @@ def _edge_costs(method: str) -> dict:
         "enhanced": lambda _: EnhancedController(robot),
     }
     costs = {label: np.sqrt(closed_loop_cost(make, plant)) for label, make in makers.items()}
-    p = robot.params
-    limits = np.array([*(a.current_limit for a in p.arm), p.wheel_motor.current_limit])
-    costs["bound"] = np.sqrt(full_information_bound(edge_system(linearise_plant(plant), plant), limits).cost)
+    system = edge_system(linearise_plant(plant), plant)
+    costs["bound"] = np.sqrt(full_information_bound(system, current_limits(robot)).cost)
     return costs
 
 

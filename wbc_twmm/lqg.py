@@ -304,12 +304,20 @@ def design_plant_loop(
     white noise of this standard deviation: at rest it is a 20 N·m·s/rad damper, while driving a constant torque
     (:func:`wbc_twmm.bound.sliding`), and a filter with either model alone reads the other as motion.
     """
-    from .bound import closed_loop_system, edge_system, high_pass_filter, linearise_plant, optimal_cost, sliding  # noqa: PLC0415
+    from .bound import (  # noqa: PLC0415
+        closed_loop_system,
+        current_limits,
+        edge_system,
+        high_pass_filter,
+        linearise_plant,
+        optimal_cost,
+        sliding,
+    )
 
     plant_robot = sliding(robot)
     loop = closed_loop_system(make_controller, plant_robot)
     system = loop.system
-    limits = np.array([a.current_limit for a in robot.params.arm] + [robot.params.wheel_motor.current_limit])
+    limits = current_limits(robot)
     chosen = list(inputs)
     part = EdgeSystem(system.A, system.B[:, chosen], system.Cz, system.x0, system.n_plant)
     _, K = optimal_cost(part, weights, effort, limits[chosen])
