@@ -381,6 +381,11 @@ def runs(seeds: list[int], workers: int) -> None:
     plt.close(fig)
 
 
+def _meets_acceptance(status: str, x_change: float, z_change: float, final: float, arrival: float, rrc: float) -> bool:
+    """Issue #17's acceptance for one run: up, x and z halved, within 2 cm of 3.8 m, no later than the paper + RRC."""
+    return status == "completed" and max(x_change, z_change) <= -0.5 and abs(final - 3.8) < 0.02 and arrival <= rrc
+
+
 def held_out(seeds: list[int], plants: list[str], workers: int) -> None:
     """The acceptance on many random floors never used in the design: one row per plant and floor."""
     cases = [(d, p, str(s)) for p in plants for s in seeds for d in DESIGNS]
@@ -395,12 +400,7 @@ def held_out(seeds: list[int], plants: list[str], workers: int) -> None:
         base, rrc, new = (results[d, plant, floor] for d in DESIGNS)
         dx, dz = (new[k] / base[k] - 1.0 for k in ("vibration_x", "vibration_z"))
         z_changes.append(dz)
-        met = (
-            new["status"] == "completed"
-            and max(dx, dz) <= -0.5
-            and abs(new["distance"] - 3.8) < 0.02
-            and new["arrival_time"] <= rrc["arrival_time"]
-        )
+        met = _meets_acceptance(new["status"], dx, dz, new["distance"], new["arrival_time"], rrc["arrival_time"])
         print(
             f"| {plant} | {floor} | {dx:+.1%} / {dz:+.1%} | {new['arrival_time']:.2f} / {rrc['arrival_time']:.2f} |"
             f" {new['distance']:.4f} | {'yes' if met else '**no**'} |"
@@ -433,17 +433,11 @@ def sweep_compare(paper_rows: Path, enhanced_rows: Path) -> None:
             )
             x, z = (float(new[f"vibration_{a}"]) / float(base[f"vibration_{a}"]) - 1.0 for a in "xz")
             arrival, rrc_arrival = (float(r["arrival_time"] or "nan") for r in (new, rrc))
+            final = float(new["distance"])
             dx.append(x)
             dz.append(z)
-            if not (
-                new["status"] == "completed"
-                and max(x, z) <= -0.5
-                and abs(float(new["distance"]) - 3.8) < 0.02
-                and arrival <= rrc_arrival
-            ):
-                missed.append(
-                    f"{seed} ({x:+.1%} / {z:+.1%}, {float(new['distance']):.3f}, {arrival:.2f} / RRC {rrc_arrival:.2f})"
-                )
+            if not _meets_acceptance(new["status"], x, z, final, arrival, rrc_arrival):
+                missed.append(f"{seed} ({x:+.1%} / {z:+.1%}, {final:.3f}, {arrival:.2f} / RRC {rrc_arrival:.2f})")
         print(
             f"| {variant} | {len(seeds) - len(missed)}/{len(seeds)} | {np.median(dz):+.1%} / {max(dz):+.1%} |"
             f" {max(dx):+.1%} | {'; '.join(missed)} |"
