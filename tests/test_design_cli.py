@@ -7,9 +7,9 @@ from dataclasses import asdict
 
 import pytest
 
-from wbc_twmm import cli, load_robot
+from wbc_twmm import cli, load_robot, report
 from wbc_twmm.enhanced import enhanced_gains
-from wbc_twmm.gains import designed
+from wbc_twmm.gains import Gains, designed
 from wbc_twmm.logs import RunLog
 
 SHORT = ["run", "rough-floor", "--rrc-only", "--duration", "1", "--no-progress", "--plates", "flat"]
@@ -83,3 +83,26 @@ def test_design_all_refuses_options_that_pick_runs_or_gains(tmp_path, run_cli, o
     code, stdout, stderr = run_cli("run", "rough-floor", "--design", "all", *option, "--out", str(out))
     assert code == 2 and option[0] in stderr and "--design all" in stderr and stderr.count("\n") == 1
     assert not out.exists()
+
+
+def test_compare_designs_on_made_up_metrics_and_its_refusal():
+    """Changes against the baseline by hand: 0.1 / 0.2 mm against 0.4 / 0.4 mm is −75% / −50%; the edge ratio of
+    (1, 3) against (2, 4) is 0.5 / 0.75; the bound has no run. Without a baseline it names what is missing."""
+    results = {
+        "paper baseline": {"vibration_x": 4e-4, "vibration_z": 4e-4},
+        "enhanced": {"vibration_x": 1e-4, "vibration_z": 2e-4},
+    }
+    edges = {"paper baseline": [2.0, 4.0], "enhanced": [1.0, 3.0], "bound": [0.2, 0.4]}
+    comparison = report.compare_designs(results, edges)
+    assert comparison["enhanced"]["vibration_change_percent"] == pytest.approx({"x": -75.0, "z": -50.0})
+    assert comparison["enhanced"]["edge_ratio"] == pytest.approx({"x": 0.5, "z": 0.75})
+    assert comparison["bound"] == {"edge_ratio": pytest.approx({"x": 0.1, "z": 0.1})}
+    assert "bound" in report.format_design_comparison(comparison).splitlines()[0]
+    with pytest.raises(ValueError, match="paper baseline"):
+        report.compare_designs({"enhanced": results["enhanced"]}, edges)
+
+
+def test_khv_z_is_checked():
+    with pytest.raises(ValueError, match="Gains.khv_z"):
+        Gains(khv_z=-1.0)
+    assert Gains(khv_z=200.0).cog_damping == (60.0, 200.0) and Gains().cog_damping == (60.0, 60.0)
