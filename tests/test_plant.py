@@ -105,6 +105,50 @@ def test_accelerometer_inclinometer_reads_the_apparent_vertical(height):
     assert plant.measure().body_angle == pytest.approx(-math.atan(acceleration / robot.params.gravity), rel=2e-3)
 
 
+@pytest.mark.parametrize("height", [0.0, 0.25])
+def test_accelerometer_reads_the_specific_force_of_its_point_in_the_body_axes(height):
+    # The free robot (body passive, arm springs) rolling over a plate with the wheel pushed: the accelerometer's
+    # point p = axle + h·(sin θ0, cos θ0) is tracked from the plant's configuration, and its acceleration taken by
+    # central second differences of p over the physics steps, not from the plant's q̈; the reading is the specific
+    # force a_p − g turned into the body's axes. Standing at rest it reads (0, g).
+    robot = load_robot()
+    plant = Plant(robot, terrain=Terrain([(0.05, 0.3, 0.005)]), sensors=SensorParams(accelerometer_height=height))
+    np.testing.assert_allclose(plant.measure().body_acceleration, [0.0, robot.params.gravity], atol=1e-3)
+    plant.reset(forward_speed=0.4)
+    ix, iz, ib = (robot.joints[n].idx_q for n in ("base_x", "base_z", "body"))
+
+    def point() -> np.ndarray:
+        theta = plant.q[ib]
+        return np.array([plant.q[ix] + height * math.sin(theta), plant.q[iz] + height * math.cos(theta)])
+
+    command = Command(np.array(plant.measure().arm_currents), 2.0)
+    plant.step(command)
+    history, errors, scale = [point()], [], []  # p[k−1], p[k]
+    plant.step(command)
+    history.append(point())
+    for _ in range(3000):  # 0.3 s: the wheel meets the plate's near corner
+        plant.step(command)  # in semi-implicit Euler this step's q̈ is (p[k+1] − 2·p[k] + p[k−1])/dt²
+        history.append(point())
+        a_x, a_z = (history[2] - 2.0 * history[1] + history[0]) / plant.dt**2
+        del history[0]
+        theta, f_x, f_z = plant.q[ib], a_x, a_z + robot.params.gravity
+        expected = (math.cos(theta) * f_x - math.sin(theta) * f_z, math.sin(theta) * f_x + math.cos(theta) * f_z)
+        errors.append(np.abs(plant.measure().body_acceleration - expected).max())
+        scale.append(abs(a_z))
+    assert max(scale) > 5.0  # the corner's vertical shock was in the record [m/s²]
+    # at the axle p moves with the integrated coordinates and the difference is q̈ to rounding; above it the second
+    # difference of a rotating point is q̈'s kinematics to O(dt·jerk)
+    assert max(errors) < (1e-6 if height == 0.0 else 5e-3) * max(scale)
+
+
+def test_accelerometer_noise_has_its_standard_deviation():
+    plant = Plant(load_robot(), sensors=SensorParams(acceleration_noise=0.05, seed=4))
+    readings = np.array([plant.measure().body_acceleration for _ in range(4000)])
+    quiet = Plant(load_robot()).measure().body_acceleration
+    np.testing.assert_allclose(readings.mean(0), quiet, atol=4 * 0.05 / math.sqrt(4000))
+    np.testing.assert_allclose(readings.std(0), 0.05, rtol=0.05)
+
+
 def test_wheel_climbs_a_plate_and_comes_down():
     thickness = 0.005
     robot = _clamped_robot(RIGID_CART, _FRICTIONLESS_BEARING)  # coasting: the bearing's friction would stop it
@@ -218,6 +262,7 @@ def test_measurement_is_quantised_sensor_data_only():
         "body_rate",
         "arm_currents",
         "wheel_current",
+        "body_acceleration",  # the inclinometer's accelerometer: a sensor, not the simulator's state
     }
     np.testing.assert_allclose(m.motor_angles / 1e-3, np.round(m.motor_angles / 1e-3), atol=1e-9)
     np.testing.assert_allclose(m.motor_angles, truth.motor_angles, atol=0.5e-3 + 1e-12)
@@ -260,6 +305,10 @@ def test_bad_plant_and_terrain_inputs():
         SensorParams(body_angle_noise=-1.0)
     with pytest.raises(ValueError, match="inclinometer_height"):
         SensorParams(inclinometer_height=-0.1)
+    with pytest.raises(ValueError, match="accelerometer_height"):
+        SensorParams(accelerometer_height=math.nan)
+    with pytest.raises(ValueError, match="acceleration_noise"):
+        SensorParams(acceleration_noise=-0.01)
     with pytest.raises(ValueError, match="overlap"):
         Terrain([(0.0, 1.0, 0.005), (0.5, 1.0, 0.005)])
     with pytest.raises(ValueError, match="thickness"):

@@ -70,7 +70,8 @@ S_HEIGHT = 4  # the inclinometer's height above the axle [m]; NaN: an ideal angl
 S_GRAVITY = 5  # g [m/s²]
 S_Q_BODY = 6  # configuration indices of the body and the wheel (as floats)
 S_Q_WHEEL = 7
-S_SIZE = 8
+S_ACCELEROMETER_HEIGHT = 8  # the accelerometer's height above the axle on the body [m]
+S_SIZE = 9
 
 M_MOTORS = 0  # the reading: arm motor encoders (3) [rad]
 M_CURRENTS = 3  # arm motor currents (3) [A]
@@ -78,7 +79,8 @@ M_WHEEL = 6  # wheel encoder, relative to the body [rad]
 M_BODY = 7  # inclinometer [rad]
 M_RATE = 8  # gyro [rad/s]
 M_WHEEL_CURRENT = 9  # wheel motor current [A]
-M_SIZE = 10
+M_ACCELERATION = 10  # accelerometer: specific force along the body's x and z axes (2) [m/s²]
+M_SIZE = 12
 
 
 def entry_point(kernel: Callable, *examples: object) -> Callable:
@@ -339,13 +341,25 @@ def _quantise(value: float, resolution: float) -> float:
     return value if resolution == 0.0 else np.rint(value / resolution) * resolution
 
 
+@njit(cache=True, inline="always")
+def _point_acceleration(acc: np.ndarray, ix: int, iz: int, ib: int, theta0: float, rate0: float, height: float):
+    """World (a_x, a_z) [m/s²] of the body point ``height`` above the axle, from q̈ ``acc`` (rigid-body kinematics)."""
+    body_acc = acc[ib]
+    sin0, cos0 = math.sin(theta0), math.cos(theta0)
+    a_x = acc[ix] + height * (body_acc * cos0 - rate0 * rate0 * sin0)
+    a_z = acc[iz] - height * (body_acc * sin0 + rate0 * rate0 * cos0)
+    return a_x, a_z
+
+
 @njit(cache=True)
 def measure(buffer: np.ndarray, sensors: np.ndarray, out: np.ndarray) -> None:
     """The sensors' reading of the current state before noise, written to ``out`` (``M_*`` layout).
 
     Encoders quantised; the inclinometer reads θ0 + bias, or, with a height h, θ0 + bias − atan2(a_x, a_z + g)
     with (a_x, a_z) the acceleration of the body point h above the axle from the last step's q̈ (the apparent
-    vertical of an accelerometer); the gyro θ̇0 + bias; the currents the latched (saturated) ones.
+    vertical of an accelerometer); the gyro θ̇0 + bias; the currents the latched (saturated) ones; the
+    accelerometer the specific force (a_x, a_z + g) of its point (same q̈) in the body's axes,
+    (cos θ0·f_x − sin θ0·f_z, sin θ0·f_x + cos θ0·f_z).
     """
     state, params, index, work, _ = _views(buffer)
     nv = int(buffer[0])
@@ -357,14 +371,15 @@ def measure(buffer: np.ndarray, sensors: np.ndarray, out: np.ndarray) -> None:
         out[M_CURRENTS + j] = params[P_CURRENTS + j]
     out[M_WHEEL] = _quantise(state[int(sensors[S_Q_WHEEL])] - theta0, sensors[S_WHEEL_RESOLUTION])
     body_angle = theta0 + sensors[S_ANGLE_BIAS]
-    height = sensors[S_HEIGHT]
+    height, gravity = sensors[S_HEIGHT], sensors[S_GRAVITY]
+    acc = work[nv + 3 : 2 * nv + 3]  # the last step's q̈
     if not math.isnan(height):
-        acc = work[nv + 3 : 2 * nv + 3]  # the last step's q̈
-        body_acc = acc[ib]
-        sin0, cos0 = math.sin(theta0), math.cos(theta0)
-        a_x = acc[ix] + height * (body_acc * cos0 - rate0 * rate0 * sin0)
-        a_z = acc[iz] - height * (body_acc * sin0 + rate0 * rate0 * cos0)
-        body_angle -= math.atan2(a_x, a_z + sensors[S_GRAVITY])
+        a_x, a_z = _point_acceleration(acc, ix, iz, ib, theta0, rate0, height)
+        body_angle -= math.atan2(a_x, a_z + gravity)
     out[M_BODY] = body_angle
     out[M_RATE] = rate0 + sensors[S_RATE_BIAS]
     out[M_WHEEL_CURRENT] = params[P_CURRENTS + 3]
+    a_x, a_z = _point_acceleration(acc, ix, iz, ib, theta0, rate0, sensors[S_ACCELEROMETER_HEIGHT])
+    sin0, cos0 = math.sin(theta0), math.cos(theta0)
+    out[M_ACCELERATION] = cos0 * a_x - sin0 * (a_z + gravity)
+    out[M_ACCELERATION + 1] = sin0 * a_x + cos0 * (a_z + gravity)

@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -101,6 +101,10 @@ class Measurement:
         body_rate: gyro: θ̇0 [rad/s].
         arm_currents: measured arm motor currents [A] (what the amplifiers deliver, after saturation).
         wheel_current: measured wheel motor current [A].
+        body_acceleration: accelerometer on the body (the inclinometer's MEMS sensor, or an IMU beside the gyro):
+            the specific force a − g of its point along the body's x and z axes [m/s²]; (0, g) upright at rest.
+            NaN where a reading does not come from a plant (e.g. a hand-made measurement): a controller that
+            reads it then raises :class:`~wbc_twmm.controller.SensorFault`.
     """
 
     t: float
@@ -110,6 +114,7 @@ class Measurement:
     body_rate: float
     arm_currents: np.ndarray
     wheel_current: float
+    body_acceleration: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
 
 
 @dataclass(frozen=True)
@@ -131,6 +136,10 @@ class SensorParams:
             inclinometer does (taken from the last physics step; bias and noise add on top). Driving at 0.3 m/s²
             tilts the reading by 0.03 rad; the controller then needs
             :class:`~wbc_twmm.observers.BodyAngleEstimator` (``Gains.body_angle_crossover``).
+        accelerometer_height: where the accelerometer of ``Measurement.body_acceleration`` sits on the body, above
+            the axle [m] (0: at the axle); it reads the specific force of that point from the last physics step.
+        acceleration_noise: standard deviation of each accelerometer axis [m/s²] (a MEMS part at 1 kHz: about
+            0.02-0.07).
     """
 
     motor_encoder_resolution: float = 2.0 * math.pi / 800_000
@@ -142,13 +151,15 @@ class SensorParams:
     current_noise: float = 0.0
     seed: int = 0
     inclinometer_height: float | None = None
+    accelerometer_height: float = 0.0
+    acceleration_noise: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("motor_encoder_resolution", "wheel_encoder_resolution"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"SensorParams.{name} must be >= 0 (0: no quantisation), got {value!r}")
-        for name in ("body_angle_noise", "body_rate_noise", "current_noise"):
+        for name in ("body_angle_noise", "body_rate_noise", "current_noise", "acceleration_noise"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"SensorParams.{name} must be a non-negative standard deviation, got {value!r}")
@@ -162,6 +173,9 @@ class SensorParams:
         h = self.inclinometer_height
         if h is not None and not (math.isfinite(h) and h >= 0.0):
             raise ValueError(f"SensorParams.inclinometer_height must be None or >= 0 [m], got {h!r}")
+        h = self.accelerometer_height
+        if isinstance(h, bool) or not isinstance(h, numbers.Real) or not (math.isfinite(h) and h >= 0.0):
+            raise ValueError(f"SensorParams.accelerometer_height must be >= 0 [m], got {h!r}")
 
 
 @dataclass(frozen=True)
@@ -418,8 +432,14 @@ class Plant:
         self.t = t + h
 
     def _update_forces(self, h: float) -> None:
-        """Recompute the forces and the contact summary of the current state (after the state was set)."""
+        """Recompute the forces, the contact summary and q̈ of the current state (after the state was set).
+
+        q̈ is what the accelerometer (and an accelerometer inclinometer) read until the next step: with it the
+        reading after :meth:`reset` or :meth:`load_state_vector` is a function of that state, as the closed-loop
+        certificate's linearisation needs (after a step it is the step's own q̈, one physics step older).
+        """
         self._physics(self._buffer, self._link_acc, self._wheel_force, h, False, True)
+        self._link_acc[:] = pin.aba(self._model, self._data, self.q, self.v, self._tau, self._fext)
 
     @property
     def contact(self) -> _ContactState:
@@ -444,7 +464,7 @@ class Plant:
 
         The reading is :func:`wbc_twmm._plant_kernels.measure` (quantised encoders, biases, the apparent vertical);
         Gaussian noise is drawn only for the channels whose standard deviation is non-zero, in the order
-        inclinometer, gyro, arm currents, wheel current.
+        inclinometer, gyro, arm currents, wheel current, accelerometer.
         """
         s, k = self.sensors, _kernels
         if s is not self._sensor_model:
@@ -461,7 +481,9 @@ class Plant:
             if s.current_noise:
                 arm_currents += s.current_noise * rng.standard_normal(3)
                 out[k.M_WHEEL_CURRENT] += s.current_noise * rng.standard_normal()
-        wheel_angle, body_angle, body_rate, wheel_current = out[k.M_WHEEL :].tolist()
+            if s.acceleration_noise:
+                out[k.M_ACCELERATION : k.M_ACCELERATION + 2] += s.acceleration_noise * rng.standard_normal(2)
+        wheel_angle, body_angle, body_rate, wheel_current = out[k.M_WHEEL : k.M_ACCELERATION].tolist()
         m = _new(Measurement)  # the frozen dataclass's fields set without its per-field object.__setattr__
         m.__dict__.update(
             t=self.t,
@@ -471,6 +493,7 @@ class Plant:
             body_rate=body_rate,
             arm_currents=arm_currents,
             wheel_current=wheel_current,
+            body_acceleration=out[k.M_ACCELERATION : k.M_ACCELERATION + 2],
         )
         return m
 
@@ -483,8 +506,9 @@ class Plant:
         params[k.S_HEIGHT] = math.nan if s.inclinometer_height is None else s.inclinometer_height
         params[k.S_GRAVITY] = self.robot.params.gravity
         params[k.S_Q_BODY], params[k.S_Q_WHEEL] = self._qb, self._qw
+        params[k.S_ACCELEROMETER_HEIGHT] = s.accelerometer_height
         self._sensor_model, self._sensor_params = s, params
-        self._noisy = bool(s.body_angle_noise or s.body_rate_noise or s.current_noise)
+        self._noisy = bool(s.body_angle_noise or s.body_rate_noise or s.current_noise or s.acceleration_noise)
         self._measure = _kernels.entry_point(_kernels.measure, self._buffer, params, np.empty(k.M_SIZE))
 
     # -- ground truth ----------------------------------------------------------------------------------------
