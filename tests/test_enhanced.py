@@ -288,16 +288,17 @@ def test_the_deflection_model_counts_the_inertial_load_of_a_measured_base_accele
 
 
 def test_the_links_rate_estimate_counts_the_rate_of_the_inertial_load():
-    """A constant jerk j of the axle (the wheel's angle a cubic in time, the body and the motors held): once the
-    pseudo-derivatives have settled, the links' rate estimate is the motors' (zero) less the load deflection's rate,
-    M(q)[arm, x]·j / K, with M from Pinocchio's CRBA and K the joints' stiffness."""
+    """A constant jerk j of the axle (the wheel's angle a cubic in time, the accelerometer reading (j·t, g), the body
+    and the motors held): once the pseudo-derivatives have settled, the links' rate estimate is the motors' (zero)
+    less the load deflection's rate, M(q)[arm, x]·j / K, with M from Pinocchio's CRBA and K the joints' stiffness."""
     robot = NOMINAL
     controller = EnhancedController(robot)
     jerk, period, radius = 0.4, controller.gains.period, robot.rolling_radius  # [m/s³], [s], [m]
     motors = np.array(robot.params.nominal_arm_pose)
     for k in range(4000):  # 4 s: 40 time constants of the 10 rad/s load-rate pseudo-derivative
         t = k * period
-        controller.update(Measurement(t, motors, jerk * t**3 / 6.0 / radius, 0.0, 0.0, np.zeros(3), 0.0))
+        accelerometer = np.array([jerk * t, robot.params.gravity])
+        controller.update(Measurement(t, motors, jerk * t**3 / 6.0 / radius, 0.0, 0.0, np.zeros(3), 0.0, accelerometer))
     link_rate = controller._v[robot.v_arm]
     mass = pin.crba(robot.model, robot.model.createData(), robot.configuration(np.array([0.0, *motors])))
     mass = np.triu(mass) + np.triu(mass, 1).T
@@ -305,6 +306,49 @@ def test_the_links_rate_estimate_counts_the_rate_of_the_inertial_load():
     expected = -mass[robot.v_arm, robot.joints["base_x"].idx_v] * jerk / stiffness
     assert np.abs(expected).min() > 1e-4  # a rate worth checking on every joint [rad/s]
     np.testing.assert_allclose(link_rate, expected, rtol=1e-4)
+
+
+def test_the_accelerometer_gives_the_vertical_load_and_the_motors_lead():
+    """The body upright and held, the motors held, the axle's vertical acceleration growing as ½·c·t² (the
+    accelerometer reading (0, g + ½·c·t²)): the vertical load is M(q)[arm, z]·z̈ with M from Pinocchio's CRBA, and
+    once the pseudo-derivatives have settled the motors' added acceleration is its deflection's second derivative,
+    M(q)[arm, z]·c / K."""
+    robot = NOMINAL
+    controller = EnhancedController(robot)
+    curvature, g = 30.0, robot.params.gravity  # c [m/s⁴]
+    motors = np.array(robot.params.nominal_arm_pose)
+    mass = pin.crba(robot.model, robot.model.createData(), robot.configuration(np.array([0.0, *motors])))
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    column = mass[robot.v_arm, robot.joints["base_z"].idx_v]
+    stiffness = np.array([a.stiffness for a in robot.params.arm])
+    plain = EnhancedController(robot, vertical_acceleration=False)
+    for k in range(400):  # 0.4 s: 40 time constants of the 100 rad/s pseudo-derivatives
+        t = k * controller.gains.period
+        vertical = 0.5 * curvature * t**2
+        reading = Measurement(t, motors, 0.0, 0.0, 0.0, np.zeros(3), 0.0, np.array([0.0, g + vertical]))
+        nle = controller._rigid_torque(0.0, 0.0, motors.tolist(), [0.0, 0.0, 0.0])
+        np.testing.assert_allclose(controller._vertical_load(reading, 0.0, 0.0, 0.0, nle), column * vertical, atol=1e-9)
+        with_lead = controller.update(reading).arm_currents
+        without = plain.update(reading).arm_currents
+    lead = controller.last.qdd_ref[1:] - plain.last.qdd_ref[1:]  # the stack's references, without the lead
+    added = (with_lead - without) * np.array([a.torque_constant for a in robot.params.arm])
+    inertia = np.array([a.rotor_inertia for a in robot.params.arm])
+    expected = column * curvature / stiffness  # joint 1 carries no vertical load at this pose (its column ≈ 0)
+    assert np.abs(expected[1:]).min() > 0.05  # a lead worth checking on joints 2 and 3 [rad/s²]
+    np.testing.assert_allclose(added / inertia - lead, expected, rtol=1e-6, atol=1e-9)
+
+
+def test_the_vertical_acceleration_needs_an_accelerometer_reading():
+    controller = EnhancedController(NOMINAL)
+    m = Plant(NOMINAL).measure()
+    for bad in (np.full(2, math.nan), np.array([0.0, math.inf]), None, np.zeros(3)):
+        with pytest.raises(SensorFault, match="body_acceleration"):
+            EnhancedController(NOMINAL).update(replace(m, body_acceleration=bad))
+    no_reading = replace(m, body_acceleration=np.full(2, math.nan))  # a measurement without an accelerometer
+    assert np.all(np.isfinite(EnhancedController(NOMINAL, vertical_acceleration=False).update(no_reading).arm_currents))
+    assert np.all(np.isfinite(controller.update(m).arm_currents))
+    with pytest.raises(ValueError, match="accelerometer_height"):
+        EnhancedController(NOMINAL, accelerometer_height=-0.1)
 
 
 @pytest.mark.parametrize("scale", [0.5, 2.0])

@@ -35,6 +35,7 @@ structural options are off by default (the arm-only task arrives later, the link
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from functools import lru_cache
 
@@ -54,6 +55,7 @@ from .plant import Command, Measurement
 from .stack import TaskStack
 from .tasks import ResonanceRatioTask
 from .tasks.joints import as_slice
+from .watchdog import SensorFault
 
 METHODS = ("nullspace", "paper")
 """How the arm's null space takes the RRC reference: projected (eq 29) or added (eq 31)."""
@@ -91,6 +93,11 @@ COG_Z_DAMPING = 200.0
 """K_hv of the COG task's z row [1/s] in :func:`enhanced_gains` (``Gains.khv_z``; x keeps Table VI's 60): the z
 command is constant, so an overdamped z row costs no tracking and resists the motor-side z motion that RRC's added
 reference and the plate edges cause (``docs/enhanced.md``: z −1 to −3 points against 60)."""
+
+VERTICAL_FEEDFORWARD_CUTOFF = 100.0
+"""Cutoff [rad/s] of the two pseudo-derivatives that turn the vertical acceleration's load deflection into the
+motors' feedforward acceleration (``vertical_acceleration``): 50-200 all lower z on the floors measured, 100 the
+most (``docs/enhanced.md``, item 11)."""
 
 LOAD_RATE_CUTOFF = 10.0
 """Cutoff [rad/s] of the pseudo-derivative of the inertial-load deflection (``base_acceleration``) that enters the
@@ -168,6 +175,15 @@ class EnhancedController(NotCopyable):
             pseudo-differentiated at :data:`BASE_ACCELERATION_CUTOFF`; rolling without slip), and the links' rate
             its pseudo-derivative at :data:`LOAD_RATE_CUTOFF`; ``False``: gravity and velocity terms only (eq 24's
             τint, as the paper's controller).
+        vertical_acceleration: read the accelerometer (``Measurement.body_acceleration``) for the axle's vertical
+            acceleration z̈ (the reading turned to the world's axes with the inclinometer's angle, less g and the
+            body's rotation at ``accelerometer_height``), which no other sensor sees: its inertial load M(q)[arm, z]·z̈
+            enters the deflection of the COG estimate (with ``base_acceleration``), and each motor is driven ahead of
+            its link by that load's deflection, its second derivative (pseudo-differentiated twice at
+            :data:`VERTICAL_FEEDFORWARD_CUTOFF`) added to the arm's acceleration reference. The disturbance the
+            plate edges put into the arm through the tyre is then fed forward as it happens rather than fed back once
+            the springs have deflected (``docs/enhanced.md``, item 11). ``False``: the sensors of session 9's design.
+        accelerometer_height: the accelerometer's height above the axle on the body [m] (``SensorParams``).
         body_acceleration_feedforward: with ``cog_joints="arm"``, feed J_0·θ̈0 forward in the COG task.
         body_acceleration_cutoff: cutoff of the gyro's pseudo-derivative [rad/s].
         deflection_rate_cutoff: cutoff of the deflection's pseudo-derivative with ``link_side`` [rad/s].
@@ -194,6 +210,8 @@ class EnhancedController(NotCopyable):
         body_acceleration_cutoff: float = DEFAULT_BODY_ACCELERATION_CUTOFF,
         deflection_rate_cutoff: float = 50.0,
         base_acceleration: bool = True,
+        vertical_acceleration: bool = True,
+        accelerometer_height: float = 0.0,
         cog_joints: str = "body+arm",
         lqg: PlantLoopDesign | bool = False,
     ) -> None:
@@ -219,6 +237,11 @@ class EnhancedController(NotCopyable):
         self._axle_acc = PseudoDifferentiator(BASE_ACCELERATION_CUTOFF, ts, size=1)  # θ̈w [rad/s²] from θ̇w
         self._body_acc_slow = PseudoDifferentiator(BASE_ACCELERATION_CUTOFF, ts, size=1)  # of θ̇0 [rad/s²]
         self._load_rate = PseudoDifferentiator(LOAD_RATE_CUTOFF, ts, size=3)  # of the load's deflection [rad/s]
+        if not (math.isfinite(accelerometer_height) and accelerometer_height >= 0.0):
+            raise ValueError(f"accelerometer_height must be >= 0 [m], got {accelerometer_height!r}")
+        self.vertical_acceleration, self.accelerometer_height = bool(vertical_acceleration), float(accelerometer_height)
+        self._lead_rate = PseudoDifferentiator(VERTICAL_FEEDFORWARD_CUTOFF, ts, size=3)  # of the vertical load's δ
+        self._lead_acceleration = PseudoDifferentiator(VERTICAL_FEEDFORWARD_CUTOFF, ts, size=3)  # its rate's
         model = robot.model
         if cog_joints not in ("arm", "body+arm"):
             raise ValueError(f"cog_joints must be 'arm' or 'body+arm', got {cog_joints!r}")
@@ -243,7 +266,9 @@ class EnhancedController(NotCopyable):
         self._body_v = int(robot.v_body_arm[0])
         self._nle_data = model.createData()
         self._base_acc = np.zeros(model.nv)
-        self._base_x = int(robot.joints["base_x"].idx_v)
+        self._base_x, self._base_z = int(robot.joints["base_x"].idx_v), int(robot.joints["base_z"].idx_v)
+        self._vertical = np.zeros(model.nv)
+        self._gravity = p.gravity
         self._calibration = np.zeros(3)
         self._started = False
         self.last: ControllerState | None = None
@@ -256,7 +281,7 @@ class EnhancedController(NotCopyable):
         """One control tick: the motor currents for the next period.
 
         Raises:
-            SensorFault: a non-finite sensor value.
+            SensorFault: a non-finite sensor value (the accelerometer's too, with ``vertical_acceleration``).
         """
         angles, currents = _sensor_floats(m)
         inner = self._inner_state() if self._lqg is not None else None  # before this tick's update
@@ -278,8 +303,14 @@ class EnhancedController(NotCopyable):
         spring = tau_int + tau_reac if self.link_side else tau_int
         deflection = spring / self._stiffness
         link_rate = np.asarray(motor_rate) - self._deflection_rate.update_floats(deflection.tolist())
+        lead = None
+        if self.vertical_acceleration:
+            vertical = self._vertical_load(m, theta0, rate0, body_acc, nle) / self._stiffness
+            lead = self._lead_acceleration.update_floats(self._lead_rate.update_floats(vertical.tolist()))
         if self.base_acceleration:
             load = self._inertial_load(wheel_rate, rate0, nle) / self._stiffness
+            if lead is not None:
+                load = load + vertical
             deflection = deflection + load
             link_rate = link_rate - self._load_rate.update_floats(load.tolist())
         link = np.asarray(angles) - deflection
@@ -291,6 +322,8 @@ class EnhancedController(NotCopyable):
         self._rrc_task.set_reaction_torque(tau_reac)
         solution = self._stack.solve(self._config)
         arm_acc = solution.qdd_joints[self._arm_rows].tolist()
+        if lead is not None:
+            arm_acc = [a + d for a, d in zip(arm_acc, lead, strict=True)]
         wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, arm_acc)
         wheel_dis = self._wheel_dob.update_floats([m.wheel_current], [wheel_motor_rate])[0]
         arm_current = np.clip((self._arm_inertia * arm_acc + tau_dis) / self._arm_kt, -self._arm_limit, self._arm_limit)
@@ -343,6 +376,31 @@ class EnhancedController(NotCopyable):
         model, data = self.robot.model, self._nle_data
         return pin.rnea(model, data, self._q, self._v, a)[self._v_arm] - nle
 
+    def _vertical_load(
+        self, m: Measurement, theta0: float, rate0: float, body_acc: float, nle: np.ndarray
+    ) -> np.ndarray:
+        """The arm joints' share of M·a for the axle's measured vertical acceleration a = z̈ alone [N·m].
+
+        z̈ from the accelerometer's body-axis specific force (f_x, f_z): turned by θ0 to the world's axes,
+        a_z = −sin θ0·f_x + cos θ0·f_z − g, less its point's rotation about the axle at height h,
+        −h·(θ̈0·sin θ0 + θ̇0²·cos θ0) (θ̈0 the gyro's pseudo-derivative). rnea(q, q̇, z̈·e_z) − nle at the motor-side
+        pose :meth:`_rigid_torque` left in ``_q``, ``_v``, as :meth:`_inertial_load`.
+
+        Raises:
+            SensorFault: the accelerometer's reading is not two finite numbers.
+        """
+        try:
+            f_x, f_z = (float(v) for v in m.body_acceleration)
+        except (TypeError, ValueError):
+            f_x = f_z = math.nan
+        if not (math.isfinite(f_x) and math.isfinite(f_z)):
+            raise SensorFault(f"sensor values body_acceleration must be 2 finite numbers, got {m.body_acceleration!r}")
+        sin0, cos0 = math.sin(theta0), math.cos(theta0)
+        h = self.accelerometer_height
+        a = self._vertical
+        a[self._base_z] = -sin0 * f_x + cos0 * f_z - self._gravity + h * (body_acc * sin0 + rate0 * rate0 * cos0)
+        return pin.rnea(self.robot.model, self._nle_data, self._q, self._v, a)[self._v_arm] - nle
+
     def _set_cog_target(self, drive: tuple[float, float, float, float], body_acc: float) -> np.ndarray:
         """COG command led by the drive's acceleration (as the paper's controller), and −J_0·θ̈0 fed forward."""
         lean = self._lean
@@ -383,6 +441,8 @@ class EnhancedController(NotCopyable):
             self._axle_acc,
             self._body_acc_slow,
             self._load_rate,
+            self._lead_rate,
+            self._lead_acceleration,
             self._arm_dob,
             self._rtob,
             self._wheel_dob,
