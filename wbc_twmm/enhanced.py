@@ -28,7 +28,10 @@ What makes the design better than the paper's is its gains, :func:`enhanced_gain
 :mod:`wbc_twmm.bound`), K_r per joint from eq 20, the COG's z row damped on its own (``Gains.khv_z``) and a stiffer
 drive position loop (K_px, so that a robot the model misjudges does not stall short of its goal after overshooting
 it); and its COG estimate: the static deflection, and the links' rate, count the inertial load of the base's
-measured accelerations (``base_acceleration``, issue item 1 in the form that works here). The numbers, and why the
+measured accelerations (``base_acceleration``, issue item 1 in the form that works here); and the accelerometer's
+vertical axis (``vertical_acceleration``): the load of the body's vertical acceleration, which no other sensor sees
+as it happens, in that estimate and fed forward to the motors, so that the springs carry it before the links move
+(the plate edges' shock through the tyre, where most of the z error was left). The numbers, and why the
 structural options are off by default (the arm-only task arrives later, the link-side COG rings more), are in
 ``docs/enhanced.md``.
 """

@@ -72,8 +72,8 @@ def rough_floor(
         on_tick: callback per control tick, e.g. a live viewer.
         design: ``"paper"`` (the paper's controller, :class:`~wbc_twmm.controller.WholeBodyController`) or
             ``"enhanced"`` (:class:`~wbc_twmm.enhanced.EnhancedController` with
-            :func:`~wbc_twmm.enhanced.enhanced_gains` unless ``gains`` are given; ``method`` is then ignored;
-            ``docs/enhanced.md``).
+            :func:`~wbc_twmm.enhanced.enhanced_gains` unless ``gains`` are given, told the accelerometer's
+            ``sensors.accelerometer_height``; ``method`` is then ignored; ``docs/enhanced.md``).
 
     Raises:
         ValueError: an unknown design.
@@ -88,7 +88,8 @@ def rough_floor(
 
         def make(drive_profile: DriveProfile | None) -> EnhancedController:
             chosen = enhanced_gains(nominal_robot) if gains is None else gains
-            return EnhancedController(nominal_robot, chosen, rrc=rrc, drive=drive_profile)
+            height = plant.sensors.accelerometer_height  # where the robot's accelerometer is mounted: known
+            return EnhancedController(nominal_robot, chosen, rrc=rrc, drive=drive_profile, accelerometer_height=height)
     else:
 
         def make(drive_profile: DriveProfile | None) -> WholeBodyController:
