@@ -347,8 +347,9 @@ def test_the_vertical_acceleration_needs_an_accelerometer_reading():
     no_reading = replace(m, body_acceleration=np.full(2, math.nan))  # a measurement without an accelerometer
     assert np.all(np.isfinite(EnhancedController(NOMINAL, vertical_acceleration=False).update(no_reading).arm_currents))
     assert np.all(np.isfinite(controller.update(m).arm_currents))
-    with pytest.raises(ValueError, match="accelerometer_height"):
-        EnhancedController(NOMINAL, accelerometer_height=-0.1)
+    for height in (-0.1, math.nan, "0.1", True):
+        with pytest.raises(ValueError, match="accelerometer_height"):
+            EnhancedController(NOMINAL, accelerometer_height=height)
 
 
 @pytest.mark.parametrize("scale", [0.5, 2.0])

@@ -442,16 +442,22 @@ def _sensor_arrays(m: Measurement) -> tuple[np.ndarray, np.ndarray]:
             finite = False
         if not finite:
             raise SensorFault(f"sensor value {name} is not finite: {value!r}")
-    arrays = []
-    for name in ("motor_angles", "arm_currents"):
-        try:
-            values = np.asarray(getattr(m, name), dtype=float)
-        except (TypeError, ValueError):
-            values = np.full(1, np.nan)
-        if values.shape != (3,) or not np.all(np.isfinite(values)):
-            raise SensorFault(f"sensor values {name} must be 3 finite numbers, got {values!r}")
-        arrays.append(np.ascontiguousarray(values))
-    return arrays[0], arrays[1]
+    return _sensor_vector(m, "motor_angles", 3), _sensor_vector(m, "arm_currents", 3)
+
+
+def _sensor_vector(m: Measurement, name: str, size: int) -> np.ndarray:
+    """The channel ``name`` of ``m`` as a contiguous float array of ``size`` finite values.
+
+    Raises:
+        SensorFault: naming the channel, if it is not ``size`` finite numbers.
+    """
+    try:
+        values = np.asarray(getattr(m, name), dtype=float)
+    except (TypeError, ValueError):
+        values = np.full(1, np.nan)
+    if values.shape != (size,) or not np.all(np.isfinite(values)):
+        raise SensorFault(f"sensor values {name} must be {size} finite numbers, got {values!r}")
+    return np.ascontiguousarray(values)
 
 
 def _sensor_floats(m: Measurement) -> tuple[list[float], list[float]]:

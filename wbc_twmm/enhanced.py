@@ -39,6 +39,7 @@ structural options are off by default (the arm-only task arrives later, the link
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import replace
 from functools import lru_cache
 
@@ -48,7 +49,7 @@ import pinocchio as pin
 from .balance import (
     DriveProfile,
 )
-from .controller import ControllerState, NotCopyable, _sensor_floats, build_paper_loops
+from .controller import ControllerState, NotCopyable, _sensor_floats, _sensor_vector, build_paper_loops
 from .gains import Gains, designed
 from .lqg import PlantLoopDesign, PlantLqgLoop, design_plant_loop
 from .model import BODY_ARM_JOINTS, TwmmRobot
@@ -58,7 +59,6 @@ from .plant import Command, Measurement
 from .stack import TaskStack
 from .tasks import ResonanceRatioTask
 from .tasks.joints import as_slice
-from .watchdog import SensorFault
 
 METHODS = ("nullspace", "paper")
 """How the arm's null space takes the RRC reference: projected (eq 29) or added (eq 31)."""
@@ -240,8 +240,9 @@ class EnhancedController(NotCopyable):
         self._axle_acc = PseudoDifferentiator(BASE_ACCELERATION_CUTOFF, ts, size=1)  # θ̈w [rad/s²] from θ̇w
         self._body_acc_slow = PseudoDifferentiator(BASE_ACCELERATION_CUTOFF, ts, size=1)  # of θ̇0 [rad/s²]
         self._load_rate = PseudoDifferentiator(LOAD_RATE_CUTOFF, ts, size=3)  # of the load's deflection [rad/s]
-        if not (math.isfinite(accelerometer_height) and accelerometer_height >= 0.0):
-            raise ValueError(f"accelerometer_height must be >= 0 [m], got {accelerometer_height!r}")
+        h = accelerometer_height
+        if isinstance(h, bool) or not isinstance(h, numbers.Real) or not (math.isfinite(h) and h >= 0.0):
+            raise ValueError(f"accelerometer_height must be a number >= 0 [m], got {h!r}")
         self.vertical_acceleration, self.accelerometer_height = bool(vertical_acceleration), float(accelerometer_height)
         self._lead_rate = PseudoDifferentiator(VERTICAL_FEEDFORWARD_CUTOFF, ts, size=3)  # of the vertical load's δ
         self._lead_acceleration = PseudoDifferentiator(VERTICAL_FEEDFORWARD_CUTOFF, ts, size=3)  # its rate's
@@ -306,13 +307,13 @@ class EnhancedController(NotCopyable):
         spring = tau_int + tau_reac if self.link_side else tau_int
         deflection = spring / self._stiffness
         link_rate = np.asarray(motor_rate) - self._deflection_rate.update_floats(deflection.tolist())
-        lead = None
+        vertical = lead = None
         if self.vertical_acceleration:
             vertical = self._vertical_load(m, theta0, rate0, body_acc, nle) / self._stiffness
             lead = self._lead_acceleration.update_floats(self._lead_rate.update_floats(vertical.tolist()))
         if self.base_acceleration:
             load = self._inertial_load(wheel_rate, rate0, nle) / self._stiffness
-            if lead is not None:
+            if vertical is not None:
                 load = load + vertical
             deflection = deflection + load
             link_rate = link_rate - self._load_rate.update_floats(load.tolist())
@@ -392,12 +393,7 @@ class EnhancedController(NotCopyable):
         Raises:
             SensorFault: the accelerometer's reading is not two finite numbers.
         """
-        try:
-            f_x, f_z = (float(v) for v in m.body_acceleration)
-        except (TypeError, ValueError):
-            f_x = f_z = math.nan
-        if not (math.isfinite(f_x) and math.isfinite(f_z)):
-            raise SensorFault(f"sensor values body_acceleration must be 2 finite numbers, got {m.body_acceleration!r}")
+        f_x, f_z = _sensor_vector(m, "body_acceleration", 2).tolist()
         sin0, cos0 = math.sin(theta0), math.cos(theta0)
         h = self.accelerometer_height
         a = self._vertical
