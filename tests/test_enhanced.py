@@ -15,6 +15,7 @@ import pytest
 from scipy.signal import butter, freqz
 
 from wbc_twmm import load_robot
+from wbc_twmm.balance import DriveProfile
 from wbc_twmm.bound import (
     BOUND_EFFORTS,
     closed_loop_cost,
@@ -41,7 +42,7 @@ from wbc_twmm.lqg import (
 )
 from wbc_twmm.params import RobotParams, heavier, longer
 from wbc_twmm.plant import Measurement, Plant
-from wbc_twmm.scenarios import rough_floor
+from wbc_twmm.scenarios import metrics, rough_floor
 from wbc_twmm.terrain import Terrain, random_rough_floor
 
 NOMINAL = load_robot()
@@ -83,6 +84,26 @@ def test_the_longer_robot_arrives_no_later_than_with_the_papers_rrc(shared_runs,
     )
     assert enhanced["status"] == "completed" and abs(enhanced["distance"] - 3.8) < 0.02
     assert enhanced["arrival_time"] <= run_metrics("longer", True)["arrival_time"]
+
+
+def test_a_faster_drive_arrives_no_later_than_with_the_papers_rrc(shared_runs):
+    """3.8 m in 6 s: with the paper's drive integrals the enhanced design overshot by 6 cm, rang around the 2 cm band
+    and arrived at 10.37 s against the paper with RRC's 9.42 s (docs/enhanced.md, item 12)."""
+    drive = DriveProfile(3.8, 6.0)
+    enhanced, paper = (
+        shared_runs.metrics(f"enhanced_study-fast-{design}", lambda d=design: rough_floor(design=d, drive=drive))
+        for design in ("enhanced", "paper")
+    )
+    assert enhanced["status"] == "completed" and abs(enhanced["distance"] - 3.8) < 0.02
+    assert enhanced["arrival_time"] <= paper["arrival_time"]
+
+
+def test_a_plate_edge_just_past_the_goal_is_not_overrun():
+    """The last plate's far edge 4 cm past the goal: the overshoot of the end (4.5 cm with the paper's drive
+    integrals) carried the wheel over it, and the robot ended 13.5 cm past the goal."""
+    plates = Terrain([(0.6, 0.3, 0.004), (1.4, 0.25, 0.005), (2.2, 0.4, 0.004), (3.54, 0.3, 0.005)])
+    m = metrics(rough_floor(design="enhanced", plates=plates))
+    assert m["status"] == "completed" and abs(m["distance"] - 3.8) < 0.02 and np.isfinite(m["arrival_time"])
 
 
 @pytest.mark.parametrize("floor", ["default", "random"])

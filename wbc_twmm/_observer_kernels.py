@@ -125,9 +125,13 @@ def wheel_demand(params, state, wheel_angle, wheel_rate, x_cmd, v_cmd, accelerat
 
 @njit(cache=True, inline="always")  # inlined into front/wheel_update (the Python class compiles its own)
 def drive_feedback(params, state, wheel_angle, wheel_rate, x_cmd, v_cmd):
-    """K_px·e + K_vx·ė + K_ix·∫e dt [rad/s²]; advances the error's integral in ``state``."""
+    """K_px·e + K_vx·ė + K_ix·∫e dt [rad/s²]; advances the error's integral in ``state`` if K_ix or K_ia uses it.
+
+    (An unused integral would count a static error up without end: a state of the loop that never settles.)
+    """
     error, rate = drive_error(params, wheel_angle, wheel_rate, x_cmd, v_cmd)
-    state[ERROR_INTEGRAL] += params[PERIOD] * error
+    if params[KIX] != 0.0 or params[KIA] != 0.0:
+        state[ERROR_INTEGRAL] += params[PERIOD] * error
     return params[KPX] * error + params[KVX] * rate + params[KIX] * state[ERROR_INTEGRAL]
 
 

@@ -391,6 +391,12 @@ class ClosedLoop:
     n_plant: int
 
 
+def _inert(jacobian: np.ndarray, inputs: np.ndarray, i: int) -> bool:
+    """State ``i`` of a linearised loop stays as it is and acts on nothing: its row and column are those of I."""
+    unit = np.eye(jacobian.shape[0])[i]
+    return bool(np.all(jacobian[i] == unit) and np.all(jacobian[:, i] == unit) and not np.any(inputs[i]))
+
+
 def closed_loop_system(
     make_controller: Callable[[TwmmRobot], object], robot: TwmmRobot, edge: Edge = Edge(), parts: str = "both"
 ) -> ClosedLoop:
@@ -427,8 +433,10 @@ def closed_loop_system(
     impulse[nv + 3 : 2 * nv + 3] = np.linalg.solve(mass, np.eye(nv)[robot.joints["base_x"].idx_v]) * period
     force = J @ impulse
     # The closed loop without the robot's position along the floor (nothing depends on it; the wheel angle stays:
-    # the controller's odometry reads it).
-    keep = np.setdiff1d(np.arange(x.size), [robot.joints["base_x"].idx_q])
+    # the controller's odometry reads it), nor a controller state that nothing changes and nothing reads (a drive
+    # integral whose gains are zero: a neutral mode no input reaches, which the Riccati equations cannot stabilise).
+    inert = [i for i in range(plant.state_vector().size, x.size) if _inert(J, currents, i)]
+    keep = np.setdiff1d(np.arange(x.size), [robot.joints["base_x"].idx_q, *inert])
     plant_rows = np.searchsorted(keep, model.keep)  # where the plant model's states sit in the closed loop's
     inputs = _edge_inputs(robot, edge, parts)
     _, push, rise = inputs

@@ -260,7 +260,8 @@ class PlantLoopDesign:
             wheel current; its current input, the sensors, the Kalman gain.
         K: the LQ gain on the closed loop's state [plant (kept), controller, shaping, filters].
         plant_rows: where x_p's entries sit in the closed loop's state; latched_rows: the latched currents'.
-        n_controller: size of the inner controller's state (it follows the plant's in the closed loop's).
+        controller_rows: the entries of the inner controller's state vector the closed loop keeps (they follow
+            the plant's in the closed loop's state; a state nothing changes or reads is left out).
         equilibrium: the closed loop's state at the equilibrium (kept entries), readings: the sensors there,
         currents: the equilibrium currents [A].
         cog: C_cog on x_p [m per unit state]; filter: the output filters' (A, B).
@@ -274,7 +275,7 @@ class PlantLoopDesign:
     K: np.ndarray
     plant_rows: np.ndarray
     latched_rows: np.ndarray
-    n_controller: int
+    controller_rows: np.ndarray
     equilibrium: np.ndarray
     readings: np.ndarray
     currents: np.ndarray
@@ -353,7 +354,7 @@ def design_plant_loop(
         K,
         plant_rows,
         latched_rows,
-        loop.keep.size - n_plant + 1,
+        loop.keep[loop.keep >= n_plant] - n_plant,
         loop.equilibrium[loop.keep],
         readings,
         loop.equilibrium[n_plant - 4 : n_plant],
@@ -385,7 +386,8 @@ class PlantLqgLoop:
         n_state = d.cog.shape[1]
         x[d.plant_rows] = self._posterior[:n_state]
         x[d.latched_rows] = latched - d.currents
-        x[n_kept - d.n_controller : n_kept] = controller_state - d.equilibrium[n_kept - d.n_controller :]
+        n_controller = d.controller_rows.size
+        x[n_kept - n_controller : n_kept] = controller_state[d.controller_rows] - d.equilibrium[n_kept - n_controller :]
         x[n_kept] = self._posterior[n_state]
         x[n_kept + 1 :] = self._filters.ravel()
         return -d.K @ x
