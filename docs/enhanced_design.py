@@ -4,8 +4,9 @@ Run: python docs/enhanced_design.py [--skip-runs] [--skip-bound] [--skip-certifi
 [--lqg-loop] [--edge-windows] [--seeds 100 101 102] [--workers 2]
 or: python docs/enhanced_design.py --held-out 1 2 3 [--held-out-plants nominal heavier longer]
 or: python docs/enhanced_design.py --sweep-compare PAPER/rows.csv ENHANCED/rows.csv
+or: python docs/enhanced_design.py --robustness
 (about 15 min of CPU with the runs; the certificate and the bound alone take about 2 min; --output-feedback alone
-about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min)
+about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min; --robustness about 5 min)
 
 1. Certificate (``wbc_twmm.certificate``) of the paper baseline (rrc=False), the paper with RRC and the enhanced
    design on the nominal, heavier and longer plants: stable or not, the slowest mode, the least-damped modes of
@@ -33,6 +34,10 @@ about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min)
    later than the paper with RRC), one row per floor, and the median and worst z change.
 8. ``--sweep-compare``: the same acceptance per plant from the rows of ``wbc-twmm sweep
    examples/rough_floor_study.toml`` and ``wbc-twmm sweep examples/enhanced_study.toml``.
+9. ``--robustness``: the same acceptance (within 2 cm of each drive's own goal) on conditions the design never
+   used (:data:`ROBUSTNESS`): other drive distances and durations, thinner and thicker plates, other layouts and
+   seeds, a plant with other masses and lengths, a wheel 10% smaller than the model's, MEMS-grade sensor noise,
+   and the last plate's far edge moved from 10 cm before the goal to 4 cm past it.
 
 Figures go to docs/figures/enhanced_*.png.
 """
@@ -75,11 +80,11 @@ from wbc_twmm.lqg import (  # noqa: E402
     simulate_linear,
     simulate_output_feedback,
 )
-from wbc_twmm.params import heavier, longer, nominal  # noqa: E402
+from wbc_twmm.params import RobotParams, heavier, longer, nominal  # noqa: E402
 from wbc_twmm.plant import Plant, SensorParams  # noqa: E402
 from wbc_twmm.scenarios import default_rough_floor, high_pass, metrics, rough_floor  # noqa: E402
 from wbc_twmm.simulation import simulate  # noqa: E402
-from wbc_twmm.terrain import Terrain, flat_floor, random_rough_floor  # noqa: E402
+from wbc_twmm.terrain import DEFAULT_PLATES, Terrain, flat_floor, random_rough_floor  # noqa: E402
 
 PLANTS = {"nominal": nominal, "heavier": heavier, "longer": longer}
 DESIGNS = {"paper baseline": ("paper", False), "paper + RRC": ("paper", True), "enhanced": ("enhanced", True)}
@@ -381,9 +386,15 @@ def runs(seeds: list[int], workers: int) -> None:
     plt.close(fig)
 
 
-def _meets_acceptance(status: str, x_change: float, z_change: float, final: float, arrival: float, rrc: float) -> bool:
-    """Issue #17's acceptance for one run: up, x and z halved, within 2 cm of 3.8 m, no later than the paper + RRC."""
-    return status == "completed" and max(x_change, z_change) <= -0.5 and abs(final - 3.8) < 0.02 and arrival <= rrc
+def _meets_acceptance(
+    status: str, x_change: float, z_change: float, final: float, arrival: float, rrc: float, goal: float = 3.8
+) -> bool:
+    """Issue #17's acceptance for one run: up, x and z halved, within 2 cm of the goal, no later than the paper + RRC.
+
+    A paper + RRC run that never arrives (NaN) is later than any arrival.
+    """
+    no_later = arrival <= rrc or (math.isnan(rrc) and not math.isnan(arrival))
+    return status == "completed" and max(x_change, z_change) <= -0.5 and abs(final - goal) < 0.02 and no_later
 
 
 def held_out(seeds: list[int], plants: list[str], workers: int) -> None:
@@ -442,6 +453,82 @@ def sweep_compare(paper_rows: Path, enhanced_rows: Path) -> None:
             f"| {variant} | {len(seeds) - len(missed)}/{len(seeds)} | {np.median(dz):+.1%} / {max(dz):+.1%} |"
             f" {max(dx):+.1%} | {'; '.join(missed)} |"
         )
+
+
+def _far_edge_floor(edge: float) -> Terrain:
+    """The default floor with its last plate (5 mm) moved so that its far edge is at ``edge`` [m]."""
+    return Terrain([*DEFAULT_PLATES[:3], (edge - 0.3, 0.3, 0.005)])
+
+
+ROBUSTNESS = {
+    "drive 2 m in 6 s": ("target", dict(drive=DriveProfile(2.0, 6.0), duration=14.0)),
+    "drive 5 m in 10 s": ("target", dict(drive=DriveProfile(5.0, 10.0), duration=18.0)),
+    "drive 5 m in 10 s, longer": ("target", dict(drive=DriveProfile(5.0, 10.0), duration=18.0, plant="longer")),
+    "3.8 m in 6 s": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0)),
+    "3.8 m in 6 s, heavier": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0, plant="heavier")),
+    "3.8 m in 6 s, longer": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0, plant="longer")),
+    "plates 2 mm": ("floor", dict(plates=Terrain([(s, n, 0.002) for s, n, _ in DEFAULT_PLATES]))),
+    "plates 8 mm": ("floor", dict(plates=Terrain([(s, n, 0.008) for s, n, _ in DEFAULT_PLATES]))),
+    "plates 10 mm": ("floor", dict(plates=Terrain([(s, n, 0.010) for s, n, _ in DEFAULT_PLATES]))),
+    "six plates 0.1-0.3 m": ("floor", dict(plates=random_rough_floor(31, 6, (0.3, 3.3), (0.1, 0.3)))),
+    "two plates 0.6-1 m": ("floor", dict(plates=random_rough_floor(32, 2, length=(0.6, 1.0)))),
+    **{f"random seed {s}": ("floor", dict(plates=random_rough_floor(s))) for s in (40, 41, 43, 44)},
+    "masses (12, 1.3, 1.0, 0.7) kg, lengths (0.15, 0.22, 0.22, 0.2) m": (
+        "plant",
+        dict(plant_params=RobotParams(masses=(12.0, 1.3, 1.0, 0.7), lengths=(0.15, 0.22, 0.22, 0.2))),
+    ),
+    "wheel radius 0.18 m (the model's 0.2)": ("plant", dict(plant_params=RobotParams(wheel_radius=0.18))),
+    "MEMS-grade sensor noise": (
+        "sensors",
+        dict(
+            sensors=SensorParams(
+                body_angle_noise=1e-3, body_rate_noise=1e-2, acceleration_noise=0.05, current_noise=0.01
+            )
+        ),
+    ),
+    **{f"last plate's far edge at {e:.2f} m": ("goal near an edge", dict(plates=_far_edge_floor(e))) for e in
+       (3.70, 3.72, 3.74, 3.76, 3.78, 3.80, 3.82, 3.84)},
+}  # fmt: skip
+"""Conditions never used in the design (``--robustness``): other targets, floors, plants and sensors."""
+
+
+def _robustness_run(case: tuple[str, str]) -> dict:
+    design, name = case
+    kind, rrc = DESIGNS[design]
+    options = dict(ROBUSTNESS[name][1])
+    plant = PLANTS[options.pop("plant")]() if "plant" in options else options.pop("plant_params", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnstableGainsWarning)
+        log = rough_floor(rrc=rrc, design=kind, plant_params=plant, **options)
+    return metrics(log)
+
+
+def robustness(workers: int) -> None:
+    """The acceptance on targets, floors, plants and sensors never used in the design: one row per condition."""
+    cases = [(d, name) for name in ROBUSTNESS for d in DESIGNS]
+    start = time.time()
+    with ProcessPoolExecutor(workers) as pool:
+        results = dict(zip(cases, pool.map(_robustness_run, cases), strict=True))
+    print(f"\n## Robustness: conditions never used ({len(cases)} runs, {time.time() - start:.0f} s)")
+    print(
+        "| kind | condition | enhanced x / z vs baseline | paper + RRC x / z | final enhanced / paper + RRC [m] |"
+        " arrival enhanced / paper + RRC [s] | met |"
+    )
+    print("| --- | --- | ---: | ---: | ---: | ---: | --- |")
+    met = 0
+    for name, (kind, options) in ROBUSTNESS.items():
+        base, rrc, new = (results[d, name] for d in DESIGNS)
+        goal = options.get("drive", DriveProfile()).distance
+        dx, dz = (new[k] / base[k] - 1.0 for k in ("vibration_x", "vibration_z"))
+        rx, rz = (rrc[k] / base[k] - 1.0 for k in ("vibration_x", "vibration_z"))
+        ok = _meets_acceptance(new["status"], dx, dz, new["distance"], new["arrival_time"], rrc["arrival_time"], goal)
+        met += ok
+        print(
+            f"| {kind} | {name} | {dx:+.1%} / {dz:+.1%} | {rx:+.1%} / {rz:+.1%} |"
+            f" {new['distance']:.4f} / {rrc['distance']:.4f} | {new['arrival_time']:.2f} / {rrc['arrival_time']:.2f} |"
+            f" {'yes' if ok else '**no**'} |"
+        )
+    print(f"met: {met} of {len(ROBUSTNESS)}")
 
 
 EDGE_BINS = ((-0.02, 0.03), (0.03, 0.1), (0.1, 0.3))
@@ -527,8 +614,14 @@ def main() -> None:
         metavar=("PAPER_ROWS", "ENHANCED_ROWS"),
         help="only the acceptance per plant from the two sweeps' rows.csv",
     )
+    parser.add_argument(
+        "--robustness", action="store_true", help="only the acceptance on targets, floors and plants never used"
+    )
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
+    if args.robustness:
+        robustness(args.workers)
+        return
     if args.sweep_compare:
         sweep_compare(*args.sweep_compare)
         return

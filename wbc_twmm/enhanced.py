@@ -24,16 +24,16 @@ that the paper's controller lacks, and an output-feedback loop, all measured (``
   (``docs/enhanced.md``).
 
 What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 8 rad/s
-(``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of :mod:`wbc_twmm.bound`),
-K_r per joint from eq 20, the COG's z row damped on its own (``Gains.khv_z``), a stiffer drive position loop (K_px, so
-that a robot the model misjudges does not stall short of its goal after overshooting it) without the drive error's
-integrals (K_ix = K_ia = 0: they stored the lag of every plate climb and released it as an overshoot of the goal); and
-its COG estimate: the static deflection, and the links' rate, count the inertial load of the base's measured
-accelerations (``base_acceleration``, issue item 1 in the form that works here); and the accelerometer's vertical axis
-(``vertical_acceleration``): the load of the body's vertical acceleration, which no other sensor sees as it happens, in
-that estimate and fed forward to the motors, so that the springs carry it before the links move (the plate edges' shock
-through the tyre, where most of the z error was left). The numbers, and why the structural options are off by default
-(the arm-only task arrives later, the link-side COG rings more), are in ``docs/enhanced.md``.
+(``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of
+:mod:`wbc_twmm.bound`), K_r per joint from eq 20, the COG's z row damped on its own (``Gains.khv_z``) and a stiffer
+drive position loop (K_px, so that a robot the model misjudges does not stall short of its goal after overshooting
+it); and its COG estimate: the static deflection, and the links' rate, count the inertial load of the base's
+measured accelerations (``base_acceleration``, issue item 1 in the form that works here); and the accelerometer's
+vertical axis (``vertical_acceleration``): the load of the body's vertical acceleration, which no other sensor sees
+as it happens, in that estimate and fed forward to the motors, so that the springs carry it before the links move
+(the plate edges' shock through the tyre, where most of the z error was left). The numbers, and why the
+structural options are off by default (the arm-only task arrives later, the link-side COG rings more), are in
+``docs/enhanced.md``.
 """
 
 from __future__ import annotations
@@ -138,7 +138,7 @@ def enhanced_loop(robot: TwmmRobot, gains: Gains | None = None, rrc: bool = True
 
 
 def enhanced_gains(robot: TwmmRobot) -> Gains:
-    """The gains of the enhanced design: :func:`~wbc_twmm.gains.designed` with five changes.
+    """The gains of the enhanced design: :func:`~wbc_twmm.gains.designed` with four changes.
 
     - Body damping above ω_c = :data:`BODY_DAMPING_CORNER`, K_vd + K_vd,hf·s/(s + ω_c) with K_vd,hf =
       :data:`BODY_DAMPING_HF` (eq 40's damping where plate edges shake the body; the slow drive loop keeps its
@@ -148,12 +148,6 @@ def enhanced_gains(robot: TwmmRobot) -> Gains:
     - The COG task's z row damped at K_hv,z = :data:`COG_Z_DAMPING` (``Gains.khv_z``).
     - The drive's position feedback K_px = :data:`DRIVE_POSITION_GAIN` (the paper controller's 15.5): the way back
       after an overshoot of the end no longer stalls short of the arrival band on a plant the model misjudges.
-    - No integral of the drive error (K_ix = K_ia = 0; the paper controller's 4.7 and 0.16). Each plate climb leaves
-      the robot behind its command for a moment; the integrals stored that lag and released it at the end as an
-      overshoot of the goal (4.5 cm on the default floor, 2.8 cm without them), which carried the wheel over a plate
-      edge just past the goal and made a fast drive ring around the arrival band. Without them the drive loop is
-      a PD on the error (K_px, K_vx, K_pa), and a plant the model misjudges stops short by its static error (the
-      heavier robot by 1.2 cm, against 0.3 cm with the integrals after 16 s; ``docs/enhanced.md``, item 12).
     """
     pose = np.array([0.0, *robot.params.nominal_arm_pose])
     inertia = robot.mass_matrix_diagonal(pose)[1:]
@@ -164,8 +158,6 @@ def enhanced_gains(robot: TwmmRobot) -> Gains:
         kvd_hf_corner=BODY_DAMPING_CORNER,
         kr=kr,
         kpx=DRIVE_POSITION_GAIN,
-        kix=0.0,
-        kia=0.0,
         khv_z=COG_Z_DAMPING,
     )
 
