@@ -93,6 +93,12 @@ NOMINAL = load_robot()
 LIMITS = current_limits(NOMINAL)
 
 
+def _map(function, cases: list, workers: int) -> dict:
+    """``function`` of every case, on ``workers`` processes: {case: result}."""
+    with ProcessPoolExecutor(workers) as pool:
+        return dict(zip(cases, pool.map(function, cases), strict=True))
+
+
 def controller(design: str, drive=None):
     """The controller of a row of DESIGNS, on the nominal model."""
     kind, rrc = DESIGNS[design]
@@ -320,8 +326,7 @@ def lqg_loop(workers: int) -> None:
             cells.append(f"{plant}: {state}, slowest {slow.real:.2f} {slow.imag:+.2f}j, arm ζ {arm_mode(c)[1]:.3f}")
         print(f"| {name} | {cost[0] / base[0]:.3f} / {cost[1] / base[1]:.3f} | {'; '.join(cells)} |")
     cases = [(loop, plant) for loop in ("none", *LOOPS) for plant in PLANTS]
-    with ProcessPoolExecutor(workers) as pool:
-        windows = dict(zip(cases, pool.map(_window, cases), strict=True))
+    windows = _map(_window, cases, workers)
     for loop in ("none", *LOOPS):
         cells = [f"{p}: {windows[loop, p][0]:.4f} / {windows[loop, p][1]:.5f} ({windows[loop, p][2]})" for p in PLANTS]
         print(f"| window, {loop} | {' | '.join(cells)} |")
@@ -353,8 +358,7 @@ def runs(seeds: list[int], workers: int) -> None:
     cases += [(d, "nominal", str(s)) for s in seeds for d in DESIGNS]
     cases += [(d, p, str(seeds[0])) for p in ("heavier", "longer") for d in DESIGNS]
     start = time.time()
-    with ProcessPoolExecutor(workers) as pool:
-        results = dict(zip(cases, pool.map(_run, cases), strict=True))
+    results = _map(_run, cases, workers)
     print(f"\n## Rough floor ({len(cases)} runs of 16 s, {time.time() - start:.0f} s)")
     print(
         "| plant | floor | design | vibration x / z [mm] | vs baseline x / z | common command x / z [mm] |"
@@ -401,8 +405,7 @@ def held_out(seeds: list[int], plants: list[str], workers: int) -> None:
     """The acceptance on many random floors never used in the design: one row per plant and floor."""
     cases = [(d, p, str(s)) for p in plants for s in seeds for d in DESIGNS]
     start = time.time()
-    with ProcessPoolExecutor(workers) as pool:
-        results = dict(zip(cases, pool.map(_run, cases), strict=True))
+    results = _map(_run, cases, workers)
     print(f"\n## Held-out random floors ({len(cases)} runs of 16 s, {time.time() - start:.0f} s)")
     print("| plant | seed | enhanced x / z vs baseline | arrival enhanced / paper + RRC [s] | final [m] | met |")
     print("| --- | ---: | ---: | ---: | ---: | --- |")
@@ -507,8 +510,7 @@ def robustness(workers: int) -> None:
     """The acceptance on targets, floors, plants and sensors never used in the design: one row per condition."""
     cases = [(d, name) for name in ROBUSTNESS for d in DESIGNS]
     start = time.time()
-    with ProcessPoolExecutor(workers) as pool:
-        results = dict(zip(cases, pool.map(_robustness_run, cases), strict=True))
+    results = _map(_robustness_run, cases, workers)
     print(f"\n## Robustness: conditions never used ({len(cases)} runs, {time.time() - start:.0f} s)")
     print(
         "| kind | condition | enhanced x / z vs baseline | paper + RRC x / z | final enhanced / paper + RRC [m] |"
@@ -572,8 +574,7 @@ def _edge_split(design: str) -> dict:
 def edge_windows(workers: int) -> None:
     """Where the z error's energy sits: windows after the edge events, frequency bands, the actuators' use."""
     designs = ["paper baseline", "enhanced"]
-    with ProcessPoolExecutor(workers) as pool:
-        results = dict(zip(designs, pool.map(_edge_split, designs), strict=True))
+    results = _map(_edge_split, designs, workers)
     bins = " | ".join(f"{lo * 1e3:.0f} to {hi * 1e3:.0f} ms" for lo, hi in EDGE_BINS)
     print("\n## Where the z error sits (nominal, default floor; mean square [mm²] by window after the 8 edge events)")
     print(f"| design | {bins} | elsewhere | total | RMS [mm] |")
