@@ -466,10 +466,10 @@ def _far_edge_floor(edge: float) -> Terrain:
 ROBUSTNESS = {
     "drive 2 m in 6 s": ("target", dict(drive=DriveProfile(2.0, 6.0), duration=14.0)),
     "drive 5 m in 10 s": ("target", dict(drive=DriveProfile(5.0, 10.0), duration=18.0)),
-    "drive 5 m in 10 s, longer": ("target", dict(drive=DriveProfile(5.0, 10.0), duration=18.0, plant="longer")),
+    "drive 5 m in 10 s, longer": ("target", dict(drive=DriveProfile(5.0, 10.0), duration=18.0, plant_params=longer())),
     "3.8 m in 6 s": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0)),
-    "3.8 m in 6 s, heavier": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0, plant="heavier")),
-    "3.8 m in 6 s, longer": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0, plant="longer")),
+    "3.8 m in 6 s, heavier": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0, plant_params=heavier())),
+    "3.8 m in 6 s, longer": ("target", dict(drive=DriveProfile(3.8, 6.0), duration=14.0, plant_params=longer())),
     "plates 2 mm": ("floor", dict(plates=Terrain([(s, n, 0.002) for s, n, _ in DEFAULT_PLATES]))),
     "plates 8 mm": ("floor", dict(plates=Terrain([(s, n, 0.008) for s, n, _ in DEFAULT_PLATES]))),
     "plates 10 mm": ("floor", dict(plates=Terrain([(s, n, 0.010) for s, n, _ in DEFAULT_PLATES]))),
@@ -498,11 +498,9 @@ ROBUSTNESS = {
 def _robustness_run(case: tuple[str, str]) -> dict:
     design, name = case
     kind, rrc = DESIGNS[design]
-    options = dict(ROBUSTNESS[name][1])
-    plant = PLANTS[options.pop("plant")]() if "plant" in options else options.pop("plant_params", None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UnstableGainsWarning)
-        log = rough_floor(rrc=rrc, design=kind, plant_params=plant, **options)
+        log = rough_floor(rrc=rrc, design=kind, **ROBUSTNESS[name][1])
     return metrics(log)
 
 
