@@ -118,9 +118,8 @@ def test_gains_without_drive_integrals_leave_no_state_counting_up():
     gains = replace(enhanced_gains(NOMINAL), kix=0.0, kia=0.0)
     certificate = closed_loop_eigenvalues(lambda _: EnhancedController(NOMINAL, gains), load_robot(heavier()))
     assert certificate.stable and certificate.equilibrium_residual < 1e-6
-    with_integrals = closed_loop_system(lambda _: EnhancedController(NOMINAL), NOMINAL)
-    without = closed_loop_system(lambda _: EnhancedController(NOMINAL, gains), NOMINAL)
-    assert without.keep.size == with_integrals.keep.size - 1
+    loop = closed_loop_system(lambda _: EnhancedController(NOMINAL, gains), NOMINAL)
+    assert loop.keep.size == loop.equilibrium.size - 2  # the robot's position along the floor and the integral
 
 
 @pytest.mark.parametrize("floor", ["default", "random"])
