@@ -45,7 +45,6 @@ Figures go to docs/figures/enhanced_*.png.
 import argparse
 import math
 import time
-import warnings
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -68,7 +67,7 @@ from wbc_twmm.bound import (  # noqa: E402
     simulate_full_information,
     sliding,
 )
-from wbc_twmm.certificate import UnstableGainsWarning, closed_loop_eigenvalues  # noqa: E402
+from wbc_twmm.certificate import closed_loop_eigenvalues  # noqa: E402
 from wbc_twmm.controller import WholeBodyController  # noqa: E402
 from wbc_twmm.enhanced import EnhancedController  # noqa: E402
 from wbc_twmm.lqg import (  # noqa: E402
@@ -336,9 +335,7 @@ def _run(case: tuple[str, str, str]) -> dict:
     design, plant, floor = case
     kind, rrc = DESIGNS[design]
     terrain = None if floor == "default" else random_rough_floor(int(floor))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UnstableGainsWarning)
-        log = rough_floor(rrc=rrc, plates=terrain, plant_params=PLANTS[plant](), design=kind)
+    log = rough_floor(rrc=rrc, plates=terrain, plant_params=PLANTS[plant](), design=kind)
     m = metrics(log)
     a = log.arrays
     drive, pose = DriveProfile(), np.array([0.0, *NOMINAL.params.nominal_arm_pose])
@@ -498,10 +495,7 @@ ROBUSTNESS = {
 def _robustness_run(case: tuple[str, str]) -> dict:
     design, name = case
     kind, rrc = DESIGNS[design]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UnstableGainsWarning)
-        log = rough_floor(rrc=rrc, design=kind, **ROBUSTNESS[name][1])
-    return metrics(log)
+    return metrics(rough_floor(rrc=rrc, design=kind, **ROBUSTNESS[name][1]))
 
 
 def robustness(workers: int) -> None:
