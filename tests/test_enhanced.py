@@ -87,11 +87,10 @@ def test_the_longer_robot_arrives_no_later_than_with_the_papers_rrc(shared_runs,
     assert enhanced["arrival_time"] <= run_metrics("longer", True)["arrival_time"]
 
 
-@pytest.mark.xfail(strict=True, reason="docs/enhanced.md, Robustness: the drive integrals ring around the 2 cm band")
 def test_a_faster_drive_arrives_no_later_than_with_the_papers_rrc(shared_runs):
-    """3.8 m in 6 s: the enhanced design overshoots by 6 cm, rings around the 2 cm band and arrives at 10.37 s against
-    the paper with RRC's 9.42 s. Without the drive integrals it arrives at 8.5 s, but a tool payload then leaves the
-    robot 9.5 cm short (docs/enhanced.md, "Robustness")."""
+    """3.8 m in 6 s, a target the design never used. With the drive integrals (the paper controller's K_ix, K_ia)
+    the design overshot by 6 cm, rang around the 2 cm band and arrived at 10.37 s against the paper with RRC's
+    9.42 s; the balance-point observer takes their place and it arrives at 8.7 s (docs/enhanced.md, item 12)."""
     drive = DriveProfile(3.8, 6.0)
     enhanced, paper = (
         shared_runs.metrics(f"enhanced_study-fast-{design}", lambda d=design: rough_floor(design=d, drive=drive))
@@ -101,24 +100,40 @@ def test_a_faster_drive_arrives_no_later_than_with_the_papers_rrc(shared_runs):
     assert enhanced["arrival_time"] <= paper["arrival_time"]
 
 
-@pytest.mark.xfail(strict=True, reason="docs/enhanced.md, Robustness: the end's overshoot carries the wheel over it")
 def test_a_plate_edge_just_past_the_goal_is_not_overrun():
-    """The last plate's far edge 4 cm past the goal: the overshoot of the end (4.5 cm on the default floor, from the
-    drive integrals' store of each climb's lag) carries the wheel over it, and the robot ends 13.5 cm past the goal;
-    the paper with RRC (4.4 cm) stays on the plate."""
+    """The last plate's far edge 4 cm past the goal: with the drive integrals the end's overshoot (4.5 cm, their store
+    of each climb's lag) carried the wheel over it and the robot ended 13.5 cm past the goal; without them it stops
+    on the plate (docs/enhanced.md, "Robustness")."""
     plates = Terrain([(0.6, 0.3, 0.004), (1.4, 0.25, 0.005), (2.2, 0.4, 0.004), (3.54, 0.3, 0.005)])
     m = metrics(rough_floor(design="enhanced", plates=plates))
     assert m["status"] == "completed" and abs(m["distance"] - 3.8) < 0.02 and np.isfinite(m["arrival_time"])
 
 
+def test_an_unmodelled_tool_payload_arrives_without_drive_integrals(shared_runs):
+    """0.5 kg at the tool that the model does not know: without an integral of the drive error (and without the
+    observer) the robot stops 9.5 cm short; the balance-point observer corrects the static offset, so it arrives
+    within 2 cm, no later than the paper with RRC, which integrates the drive error (docs/enhanced.md, item 12)."""
+    payload = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 0.5))
+    enhanced, paper = (
+        shared_runs.metrics(f"enhanced_study-payload-{d}", lambda d=d: rough_floor(design=d, plant_params=payload))
+        for d in ("enhanced", "paper")
+    )
+    assert enhanced["status"] == "completed" and abs(enhanced["distance"] - 3.8) < 0.02
+    assert enhanced["arrival_time"] <= paper["arrival_time"]
+
+
 def test_gains_without_drive_integrals_leave_no_state_counting_up():
-    """K_ix = K_ia = 0: the unused integral stays put (the certificate's equilibrium then exists on a plant the model
-    misjudges, where the drive error settles away from zero), and the closed loop that the bound and the LQG design
-    linearise leaves that inert state out (its neutral mode, which no input reaches, has no Riccati solution)."""
-    gains = replace(enhanced_gains(NOMINAL), kix=0.0, kia=0.0)
-    certificate = closed_loop_eigenvalues(lambda _: EnhancedController(NOMINAL, gains), load_robot(heavier()))
+    """The design's K_ix = K_ia = 0: the unused integral stays put (the certificate's equilibrium then exists on a
+    plant the model misjudges, where the drive error settles away from zero without the balance-point observer), and
+    the closed loop that the bound and the LQG design linearise leaves that inert state out (its neutral mode, which
+    no input reaches, has no Riccati solution)."""
+    gains = enhanced_gains(NOMINAL)
+    assert gains.kix == gains.kia == 0.0
+    certificate = closed_loop_eigenvalues(
+        lambda _: EnhancedController(NOMINAL, balance_point=False), load_robot(heavier())
+    )
     assert certificate.stable and certificate.equilibrium_residual < 1e-6
-    loop = closed_loop_system(lambda _: EnhancedController(NOMINAL, gains), NOMINAL)
+    loop = closed_loop_system(lambda _: EnhancedController(NOMINAL), NOMINAL)
     assert loop.keep.size == loop.equilibrium.size - 2  # the robot's position along the floor and the integral
 
 
@@ -391,8 +406,9 @@ def test_the_vertical_acceleration_needs_an_accelerometer_reading():
 
 @pytest.mark.parametrize("scale", [0.5, 2.0])
 def test_certificate_stays_stable_with_the_rotor_inertias_off_by_a_factor_of_two(scale):
-    """K_r3 = 100 (REACTION_GAIN_CAP) makes the RRC loop depend on the motors' reflected inertia: the plant's joint
-    2-3 rotor inertias at half and at twice the model's leave the design stable (measured: unstable at 0.4x)."""
+    """K_r3 = 60 (REACTION_GAIN_CAP) makes the RRC loop depend on the motors' reflected inertia: the plant's joint
+    2-3 rotor inertias at half and at twice the model's leave the design stable (measured: stable from 0.25x to 4x;
+    at K_r3 = 100 it was unstable at 0.4x)."""
     arm = list(NOMINAL.params.arm)
     for k in (1, 2):
         arm[k] = replace(arm[k], rotor_inertia=arm[k].rotor_inertia * scale)

@@ -49,6 +49,7 @@ import pinocchio as pin
 from .balance import (
     DriveProfile,
 )
+from .balance_point import DEFAULT_BALANCE_POINT_CUTOFF, BalancePointObserver
 from .controller import ControllerState, NotCopyable, _sensor_floats, _sensor_vector, build_paper_loops
 from .gains import Gains, designed
 from .lqg import PlantLoopDesign, PlantLqgLoop, design_plant_loop
@@ -75,22 +76,21 @@ BODY_DAMPING_CORNER = 8.0
 """ω_c [rad/s] above which :data:`BODY_DAMPING_HF` acts: at 4 rad/s (the library's default) it slows the longer
 robot's drive loop to −0.16 ± 2.01j s⁻¹; at 8 rad/s every plant's slowest mode is about −0.5 s⁻¹."""
 
-DRIVE_POSITION_GAIN = 24.0
-"""K_px [1/s²] of :func:`enhanced_gains` (the paper controller's 15.5, ``gains.WHEEL_GAINS``): the robot that the
-nominal model misjudges (the longer one) overshoots the end of the drive by 5 cm with either; at 15.5-20 its way
-back stalls above the 2 cm arrival band for 2-3 s (arrival 13.2-13.6 s, the paper with RRC 13.1-13.2 s), from 22 it
-does not (11.3-11.5 s), at the price of a slower drive mode in the certificate (slowest −0.51 → −0.31 s⁻¹ nominal,
-``docs/enhanced.md``)."""
+BALANCE_POINT_SPEED = 0.01
+"""After the drive, the balance-point observer adapts only once the axle is slower than this [m/s]: a plant the
+model misjudges has a momentum error ∝ its accelerations, which would enter the estimate while the robot rolls
+back from its overshoot (measured: the longer robot then arrives 4.5 s later; ``docs/enhanced.md``, item 12)."""
 
 BASE_ACCELERATION_CUTOFF = 50.0
 """Cutoff [rad/s] of the pseudo-derivatives that give the spring-torque model the axle's and the body's measured
 accelerations (``base_acceleration``; ``docs/enhanced.md``)."""
 
-REACTION_GAIN_CAP = 100.0
+REACTION_GAIN_CAP = 60.0
 """Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, near the RRC loop's instability at
-the sampling rate (between 250 and 300 in the certificate); 100 keeps a factor of 2.5 there, and the certificate
-stable with the joint 2-3 rotor inertias from 0.45 to 3 times the model's (at 60: from 0.3 times, and about one point
-less z reduction; ``docs/enhanced.md``)."""
+the sampling rate (between 250 and 300 in the certificate). At 100 (session 9's cap, about one point more z
+reduction) a tool payload of 0.75 kg that the model does not know runs the robot away (measured; at 60 it arrives),
+and the certificate stays stable with the joint 2-3 rotor inertias from 0.25 to 4 times the model's, the widest
+tried (at 100: from 0.45; ``docs/enhanced.md``, items 9 and 12)."""
 
 COG_Z_DAMPING = 200.0
 """K_hv of the COG task's z row [1/s] in :func:`enhanced_gains` (``Gains.khv_z``; x keeps Table VI's 60): the z
@@ -146,8 +146,9 @@ def enhanced_gains(robot: TwmmRobot) -> Gains:
     - RRC per joint by eq 20, K_r,k = 4/M_a,k with M_a,k the link-side inertia M_kk at the nominal pose (15.8, 37.8
       and 247 → capped at :data:`REACTION_GAIN_CAP`), instead of Table VI's 10.4 on every joint.
     - The COG task's z row damped at K_hv,z = :data:`COG_Z_DAMPING` (``Gains.khv_z``).
-    - The drive's position feedback K_px = :data:`DRIVE_POSITION_GAIN` (the paper controller's 15.5): the way back
-      after an overshoot of the end no longer stalls short of the arrival band on a plant the model misjudges.
+    - No integrals of the drive error (K_ix = K_ia = 0; the paper controller's 4.7 and 0.16): each plate climb
+      leaves the robot behind its command, an integral stores that lag and releases it as an overshoot at the end
+      of the drive; the static offset they corrected is the balance-point observer's (``balance_point``).
     """
     pose = np.array([0.0, *robot.params.nominal_arm_pose])
     inertia = robot.mass_matrix_diagonal(pose)[1:]
@@ -157,7 +158,8 @@ def enhanced_gains(robot: TwmmRobot) -> Gains:
         kvd_hf=BODY_DAMPING_HF,
         kvd_hf_corner=BODY_DAMPING_CORNER,
         kr=kr,
-        kpx=DRIVE_POSITION_GAIN,
+        kix=0.0,
+        kia=0.0,
         khv_z=COG_Z_DAMPING,
     )
 
@@ -190,6 +192,15 @@ class EnhancedController(NotCopyable):
         body_acceleration_feedforward: with ``cog_joints="arm"``, feed J_0·θ̈0 forward in the COG task.
         body_acceleration_cutoff: cutoff of the gyro's pseudo-derivative [rad/s].
         deflection_rate_cutoff: cutoff of the deflection's pseudo-derivative with ``link_side`` [rad/s].
+        balance_point: the :class:`~wbc_twmm.balance_point.BalancePointObserver` (the model's COG offset from the
+            momentum balance at the wheel's contact) shifts the COG task's target by the offset, so that the true
+            COG is held where the command puts it, and eq 40's body-angle command by the body angle that shift
+            needs at the nominal pose, so that the wheel law is at rest there too: the static offset of a plant the
+            model misjudges (a payload, other masses or lengths) is corrected without an integral of the drive
+            error. It adapts while the robot stands before its drive and once it has come to rest after it (axle
+            slower than :data:`BALANCE_POINT_SPEED`), and holds while the robot drives (``docs/enhanced.md``,
+            item 12). ``False``: no such correction (then give the gains drive integrals, K_ix and K_ia, for it).
+        balance_point_cutoff: g [rad/s] of the observer's three low-pass stages.
         cog_joints: ``"body+arm"`` (eq 31's stack over θ0..θ3) or ``"arm"``.
         lqg: the output-feedback loop on top: ``True``: :func:`enhanced_loop` for these gains, ``False`` (default)
             none, or a :class:`~wbc_twmm.lqg.PlantLoopDesign` (``docs/enhanced.md``: measured; on the real
@@ -215,6 +226,8 @@ class EnhancedController(NotCopyable):
         base_acceleration: bool = True,
         vertical_acceleration: bool = True,
         accelerometer_height: float = 0.0,
+        balance_point: bool = True,
+        balance_point_cutoff: float = DEFAULT_BALANCE_POINT_CUTOFF,
         cog_joints: str = "body+arm",
         lqg: PlantLoopDesign | bool = False,
     ) -> None:
@@ -273,6 +286,12 @@ class EnhancedController(NotCopyable):
         self._base_x, self._base_z = int(robot.joints["base_x"].idx_v), int(robot.joints["base_z"].idx_v)
         self._vertical = np.zeros(model.nv)
         self._gravity = p.gravity
+        self._balance = BalancePointObserver(robot, balance_point_cutoff, ts) if balance_point else None
+        self._balance_q, self._balance_v = pin.neutral(model), np.zeros(model.nv)
+        self._wheel_v = int(robot.joints["wheel"].idx_v)
+        self._upper_share = pin.computeTotalMass(model) / robot.upper_mass  # whole-robot COG offset → body + arm's
+        self._tilt_per_shift = 1.0 / robot.cog_jacobian(nominal)[0, 0]  # ∂θ0/∂G_x at the nominal pose [rad/m]
+        self._cog_shift = 0.0
         self._calibration = np.zeros(3)
         self._started = False
         self.last: ControllerState | None = None
@@ -322,13 +341,16 @@ class EnhancedController(NotCopyable):
         q[self._q_cols] = (theta0, *link)
         v[self._v_cols] = (rate0, *link_rate)
         self._config.update(q, v)
+        if self._balance is not None:
+            self._observe_balance_point(m.t, wheel_rate)
         cog_target = self._set_cog_target(drive, body_acc)
         self._rrc_task.set_reaction_torque(tau_reac)
         solution = self._stack.solve(self._config)
         arm_acc = solution.qdd_joints[self._arm_rows].tolist()
         if lead is not None:
             arm_acc = [a + d for a, d in zip(arm_acc, lead, strict=True)]
-        wheel_acc = self._wheel.update(theta0, rate0, wheel_angle, wheel_rate, drive, arm_acc)
+        tilt = theta0 - self._tilt_per_shift * self._cog_shift  # eq 40's θ0 − θ0cmd, the balance point's part
+        wheel_acc = self._wheel.update(tilt, rate0, wheel_angle, wheel_rate, drive, arm_acc)
         wheel_dis = self._wheel_dob.update_floats([m.wheel_current], [wheel_motor_rate])[0]
         arm_current = np.clip((self._arm_inertia * arm_acc + tau_dis) / self._arm_kt, -self._arm_limit, self._arm_limit)
         wheel_current = min(
@@ -337,7 +359,7 @@ class EnhancedController(NotCopyable):
         if self._lqg is not None:
             arm_current = self._add_lqg(m, arm_current, wheel_current, inner)
         self.last = ControllerState(
-            cog_measured=self._cog_task.position.copy(),
+            cog_measured=self._cog_task.position - (self._cog_shift, 0.0),
             cog_command=cog_target,
             tau_reac=tau_reac,
             qdd_ref=solution.qdd_joints if self._arm_rows.start else np.array([body_acc, *arm_acc]),
@@ -400,15 +422,35 @@ class EnhancedController(NotCopyable):
         a[self._base_z] = -sin0 * f_x + cos0 * f_z - self._gravity + h * (body_acc * sin0 + rate0 * rate0 * cos0)
         return pin.rnea(self.robot.model, self._nle_data, self._q, self._v, a)[self._v_arm] - nle
 
+    def _observe_balance_point(self, t: float, wheel_rate: float) -> None:
+        """Advance the balance-point observer at this tick's state estimate; sets the COG target's shift [m].
+
+        The observer sees the model at the estimated link-side pose and rates (``_q``, ``_v``), the axle rolling at
+        θ̇w times the loaded radius, and adapts while the robot stands before its drive or, after it, has slowed
+        below :data:`BALANCE_POINT_SPEED`.
+        """
+        q, v = self._balance_q, self._balance_v
+        q[self._q_cols], v[self._v_cols] = self._q[self._q_cols], self._v[self._v_cols]
+        v[self._wheel_v] = wheel_rate
+        v[self._base_x] = self.robot.rolling_radius * wheel_rate
+        drive = self.drive
+        standing = drive is None or t < drive.start
+        settled = drive is not None and t >= drive.end and abs(v[self._base_x]) < BALANCE_POINT_SPEED
+        offset = self._balance.update(q, v, adapt=standing or settled)
+        self._cog_shift = -offset * self._upper_share  # the model's body + arm COG where the true one is held
+
     def _set_cog_target(self, drive: tuple[float, float, float, float], body_acc: float) -> np.ndarray:
-        """COG command led by the drive's acceleration (as the paper's controller), and −J_0·θ̈0 fed forward."""
+        """COG command led by the drive's acceleration (as the paper's controller), and −J_0·θ̈0 fed forward.
+
+        Returns the command for the true COG; the COG task's target is that plus the balance point's shift.
+        """
         lean = self._lean
         target = np.array((self.cog_command[0] + lean * drive[2], self.cog_command[1]))
         rate = np.array((lean * drive[3], 0.0))
         feedforward = None
         if self.feedforward and self.cog_joints == "arm":
             feedforward = -self._cog_task.jacobian[:, self._body_v] * body_acc  # last tick's J_0 (it varies slowly)
-        self._cog_task.set_target(target, rate, feedforward)
+        self._cog_task.set_target(target + (self._cog_shift, 0.0), rate, feedforward)
         return target
 
     def _start(self, m: Measurement, nle: np.ndarray) -> None:
@@ -418,6 +460,9 @@ class EnhancedController(NotCopyable):
         self._arm_dob.reset(0.0, held)
         self._rtob.reset(0.0, 0.0)
         self._wheel_dob.reset(0.0, self._wheel_kt * m.wheel_current)
+        if self._balance is not None:
+            self._balance.reset()
+        self._cog_shift = 0.0
         self.reset_wheel_command(m)
 
     def reset_wheel_command(self, m: Measurement) -> None:
@@ -445,6 +490,7 @@ class EnhancedController(NotCopyable):
             self._arm_dob,
             self._rtob,
             self._wheel_dob,
+            *((self._balance,) if self._balance is not None else ()),
         )
 
     def _inner_state(self) -> np.ndarray:
