@@ -6,7 +6,7 @@ or: python docs/enhanced_design.py --held-out 1 2 3 [--held-out-plants nominal h
 or: python docs/enhanced_design.py --sweep-compare PAPER/rows.csv ENHANCED/rows.csv
 or: python docs/enhanced_design.py --robustness
 (about 15 min of CPU with the runs; the certificate and the bound alone take about 2 min; --output-feedback alone
-about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min; --robustness about 5 min)
+about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min; --robustness about 8 min)
 
 1. Certificate (``wbc_twmm.certificate``) of the paper baseline (rrc=False), the paper with RRC and the enhanced
    design on the nominal, heavier and longer plants: stable or not, the slowest mode, the least-damped modes of
@@ -37,7 +37,8 @@ about 30 s; --lqg-loop about 5 min; --edge-windows about 1 min; --robustness abo
 9. ``--robustness``: the same acceptance (within 2 cm of each drive's own goal) on conditions the design never
    used (:data:`ROBUSTNESS`): other drive distances and durations, thinner and thicker plates, other layouts and
    seeds, a plant with other masses and lengths, a wheel 10% smaller than the model's, MEMS-grade sensor noise,
-   and the last plate's far edge moved from 10 cm before the goal to 4 cm past it.
+   the last plate's far edge moved from 10 cm before the goal to 4 cm past it, tool payloads of 0.25-1 kg that the
+   model does not know, and eight plants whose masses and lengths are each 0.8-1.2 times the model's.
 
 Figures go to docs/figures/enhanced_*.png.
 """
@@ -460,6 +461,22 @@ def _far_edge_floor(edge: float) -> Terrain:
     return Terrain([*DEFAULT_PLATES[:3], (edge - 0.3, 0.3, 0.005)])
 
 
+def _tool_payload(mass: float) -> RobotParams:
+    """The nominal robot with ``mass`` [kg] more on its last link, which the controller's model does not know."""
+    masses = RobotParams().masses
+    return RobotParams(masses=(*masses[:3], masses[3] + mass))
+
+
+def _random_plants(count: int, seed: int = 7, spread: float = 0.2) -> list[RobotParams]:
+    """Plants whose four masses and four lengths are each the nominal one times U(1 − spread, 1 + spread)."""
+    base, rng = RobotParams(), np.random.default_rng(seed)
+    plants = []
+    for _ in range(count):
+        masses, lengths = (np.array(v) * rng.uniform(1 - spread, 1 + spread, 4) for v in (base.masses, base.lengths))
+        plants.append(RobotParams(masses=tuple(masses.tolist()), lengths=tuple(lengths.tolist())))
+    return plants
+
+
 ROBUSTNESS = {
     "drive 2 m in 6 s": ("target", dict(drive=DriveProfile(2.0, 6.0), duration=14.0)),
     "drive 5 m in 10 s": ("target", dict(drive=DriveProfile(5.0, 10.0), duration=18.0)),
@@ -488,6 +505,9 @@ ROBUSTNESS = {
     ),
     **{f"last plate's far edge at {e:.2f} m": ("goal near an edge", dict(plates=_far_edge_floor(e))) for e in
        (3.70, 3.72, 3.74, 3.76, 3.78, 3.80, 3.82, 3.84)},
+    **{f"tool payload {m} kg": ("plant", dict(plant_params=_tool_payload(m))) for m in (0.25, 0.5, 0.75, 1.0)},
+    **{f"random plant {k}: masses, lengths x U(0.8, 1.2)": ("plant", dict(plant_params=p))
+       for k, p in enumerate(_random_plants(8))},
 }  # fmt: skip
 """Conditions never used in the design (``--robustness``): other targets, floors, plants and sensors."""
 

@@ -25,9 +25,11 @@ that the paper's controller lacks, and an output-feedback loop, all measured (``
 
 What makes the design better than the paper's is its gains, :func:`enhanced_gains`: the body damped above 8 rad/s
 (``Gains.kvd_hf``, chosen on the closed-loop certificate and the linearised plate-edge cost of
-:mod:`wbc_twmm.bound`), K_r per joint from eq 20, the COG's z row damped on its own (``Gains.khv_z``) and a stiffer
-drive position loop (K_px, so that a robot the model misjudges does not stall short of its goal after overshooting
-it); and its COG estimate: the static deflection, and the links' rate, count the inertial load of the base's
+:mod:`wbc_twmm.bound`), K_r per joint from eq 20, the COG's z row damped on its own (``Gains.khv_z``) and no
+integrals of the drive error; where the robot balances: the :class:`~wbc_twmm.balance_point.BalancePointObserver`
+(the momentum balance about the wheel's contact) gives the COG offset a plant the model misjudges has, which the
+integrals used to find by storing the drive's lag (``balance_point``); and its COG estimate: the static deflection,
+and the links' rate, count the inertial load of the base's
 measured accelerations (``base_acceleration``, issue item 1 in the form that works here); and the accelerometer's
 vertical axis (``vertical_acceleration``): the load of the body's vertical acceleration, which no other sensor sees
 as it happens, in that estimate and fed forward to the motors, so that the springs carry it before the links move
