@@ -87,17 +87,21 @@ def test_the_longer_robot_arrives_no_later_than_with_the_papers_rrc(shared_runs,
     assert enhanced["arrival_time"] <= run_metrics("longer", True)["arrival_time"]
 
 
+def _assert_arrives_no_later_than_the_papers_rrc(shared_runs, label: str, **options) -> None:
+    """The enhanced design up, within 2 cm of 3.8 m, no later than the paper with RRC on ``rough_floor(**options)``."""
+    enhanced, paper = (
+        shared_runs.metrics(f"enhanced_study-{label}-{d}", lambda d=d: rough_floor(design=d, **options))
+        for d in ("enhanced", "paper")
+    )
+    assert enhanced["status"] == "completed" and abs(enhanced["distance"] - 3.8) < 0.02
+    assert enhanced["arrival_time"] <= paper["arrival_time"]
+
+
 def test_a_faster_drive_arrives_no_later_than_with_the_papers_rrc(shared_runs):
     """3.8 m in 6 s, a target the design never used. With the drive integrals (the paper controller's K_ix, K_ia)
     the design overshot by 6 cm, rang around the 2 cm band and arrived at 10.37 s against the paper with RRC's
     9.42 s; the balance-point observer takes their place and it arrives at 8.7 s (docs/enhanced.md, item 12)."""
-    drive = DriveProfile(3.8, 6.0)
-    enhanced, paper = (
-        shared_runs.metrics(f"enhanced_study-fast-{design}", lambda d=design: rough_floor(design=d, drive=drive))
-        for design in ("enhanced", "paper")
-    )
-    assert enhanced["status"] == "completed" and abs(enhanced["distance"] - 3.8) < 0.02
-    assert enhanced["arrival_time"] <= paper["arrival_time"]
+    _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "fast", drive=DriveProfile(3.8, 6.0))
 
 
 def test_a_plate_edge_just_past_the_goal_is_not_overrun():
@@ -114,12 +118,7 @@ def test_an_unmodelled_tool_payload_arrives_without_drive_integrals(shared_runs)
     observer) the robot stops 9.5 cm short; the balance-point observer corrects the static offset, so it arrives
     within 2 cm, no later than the paper with RRC, which integrates the drive error (docs/enhanced.md, item 12)."""
     payload = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 0.5))
-    enhanced, paper = (
-        shared_runs.metrics(f"enhanced_study-payload-{d}", lambda d=d: rough_floor(design=d, plant_params=payload))
-        for d in ("enhanced", "paper")
-    )
-    assert enhanced["status"] == "completed" and abs(enhanced["distance"] - 3.8) < 0.02
-    assert enhanced["arrival_time"] <= paper["arrival_time"]
+    _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "payload", plant_params=payload)
 
 
 def test_gains_without_drive_integrals_leave_no_state_counting_up():
