@@ -17,6 +17,7 @@ from wbc_twmm import load_robot
 from wbc_twmm.balance import DriveProfile
 from wbc_twmm.balance_point import BalancePointObserver
 from wbc_twmm.controller import WholeBodyController
+from wbc_twmm.enhanced import EnhancedController
 from wbc_twmm.params import RobotParams
 from wbc_twmm.plant import Plant
 from wbc_twmm.simulation import simulate
@@ -87,3 +88,5 @@ def test_holding_freezes_the_estimate_and_the_state_round_trips():
 def test_a_bad_cutoff_is_refused(cutoff):
     with pytest.raises(ValueError, match="cutoff"):
         BalancePointObserver(NOMINAL, cutoff)
+    with pytest.raises(ValueError, match="^balance_point_cutoff: cutoff must be"):
+        EnhancedController(NOMINAL, balance_point_cutoff=cutoff)

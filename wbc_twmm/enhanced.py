@@ -209,8 +209,8 @@ class EnhancedController(NotCopyable):
             plant it changes z by −2% to +8%, though the linearised loop predicts −6% to −20%).
 
     Raises:
-        ValueError: an unknown method or ``cog_joints``, bad gains, or gains with the body-angle estimator
-            (this controller reads the inclinometer as an angle sensor).
+        ValueError: an unknown method or ``cog_joints``, bad gains, gains with the body-angle estimator
+            (this controller reads the inclinometer as an angle sensor), or a bad ``balance_point_cutoff``.
     """
 
     def __init__(
@@ -288,7 +288,12 @@ class EnhancedController(NotCopyable):
         self._base_x, self._base_z = int(robot.joints["base_x"].idx_v), int(robot.joints["base_z"].idx_v)
         self._vertical = np.zeros(model.nv)
         self._gravity = p.gravity
-        self._balance = BalancePointObserver(robot, balance_point_cutoff, ts) if balance_point else None
+        self._balance = None
+        if balance_point:
+            try:
+                self._balance = BalancePointObserver(robot, balance_point_cutoff, ts)
+            except ValueError as error:
+                raise ValueError(f"balance_point_cutoff: {error}") from None
         self._balance_q, self._balance_v = pin.neutral(model), np.zeros(model.nv)
         self._wheel_v = int(robot.joints["wheel"].idx_v)
         self._upper_share = pin.computeTotalMass(model) / robot.upper_mass  # whole-robot COG offset → body + arm's
