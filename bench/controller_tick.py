@@ -5,14 +5,18 @@ every ratio in ``bench/``), measured in the same run and interleaved call by cal
 after each controller tick (or control period), so that the VM's changing speed, which varies several-fold within a
 run on a shared machine, affects both alike; each ratio is the median of the per-tick ratios, the best of the rounds.
 
-1. **controller tick** per method ("paper", "nullspace", "qp"): the measurements of a closed-loop rough-floor run
+1. **controller tick** per method ("paper", "nullspace", "qp") and of the enhanced design
+   (:class:`~wbc_twmm.enhanced.EnhancedController` with :func:`~wbc_twmm.enhanced.enhanced_gains`, issue #17):
+   the measurements of a closed-loop rough-floor run
    with the default drive (no QP bound is active on it) are replayed into a fresh controller each round (the
    controller is deterministic, so it computes the run's commands again; the watchdog runs as in the loop); the
-   median µs per tick. A breakdown gives the part spent in Pinocchio's three calls (``nonLinearEffects``,
-   ``jacobianSubtreeCenterOfMass``, ``getJointJacobian``, timed alone on the replay's states); the rest is the
-   compiled kernels and the glue.
+   median µs per tick. A breakdown gives the part of the paper's controller spent in Pinocchio's three calls
+   (``nonLinearEffects``, ``jacobianSubtreeCenterOfMass``, ``getJointJacobian``, timed alone on the replay's
+   states); the rest is the compiled kernels and the glue. The enhanced design's tick is Python around its
+   observers and Pinocchio calls (no breakdown, no target: it is not the real-time core's).
 2. **one 1 ms control period of the closed loop** (``simulate``: the measurement, the controller, 10 plant steps,
-   the log row), per method: a short rough-floor run per round, wall time per control tick.
+   the log row), per method and for the enhanced design: a short rough-floor run per round, wall time per control
+   tick.
 3. **numba compile and load**: a first process with an empty ``NUMBA_CACHE_DIR`` runs
    :func:`wbc_twmm.precompile.use_every_kernel` (it steps a plant, ticks a controller of every method, solves the
    two-wheel stack and a generic one (ur5: a 3-row COM over a posture, the stack's ``hierarchy_solve``) and steps
@@ -52,6 +56,7 @@ import pinocchio as pin
 from wbc_twmm import load_robot
 from wbc_twmm.balance import DriveProfile
 from wbc_twmm.controller import METHODS, ControllerState, WholeBodyController
+from wbc_twmm.enhanced import EnhancedController, enhanced_gains
 from wbc_twmm.plant import Command, Measurement, Plant
 from wbc_twmm.simulation import simulate
 from wbc_twmm.terrain import rough_floor
@@ -59,32 +64,42 @@ from wbc_twmm.terrain import rough_floor
 _ns = time.perf_counter_ns
 
 
-class _RecordingController(WholeBodyController):
-    """The controller, with each tick's measurement kept and its update timed (for the closed-loop run)."""
+DESIGNS = (*METHODS, "enhanced")
+"""The rows: the paper's controller per stack method, and the enhanced design (issue #17)."""
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
+
+def new_controller(design: str, plant: Plant) -> WholeBodyController | EnhancedController:
+    """A fresh controller of ``design`` (a stack method, or ``"enhanced"``) on the nominal model, default drive."""
+    robot = load_robot()
+    if design == "enhanced":
+        height = plant.sensors.accelerometer_height
+        return EnhancedController(robot, enhanced_gains(robot), drive=DriveProfile(), accelerometer_height=height)
+    return WholeBodyController(robot, method=design, drive=DriveProfile())
+
+
+class _Recorder:
+    """Keeps each tick's measurement and command of ``controller`` (its ``update`` is wrapped in place)."""
+
+    def __init__(self, controller: WholeBodyController | EnhancedController) -> None:
         self.measurements: list[Measurement] = []
         self.commands: list[Command] = []
-        self.tick_ns: list[int] = []
+        update = controller.update
 
-    def update(self, m: Measurement) -> Command:
-        t0 = _ns()
-        command = super().update(m)
-        self.tick_ns.append(_ns() - t0)
-        self.measurements.append(m)
-        self.commands.append(command)
-        return command
+        def recorded(m: Measurement) -> Command:
+            command = update(m)
+            self.measurements.append(m)
+            self.commands.append(command)
+            return command
+
+        controller.update = recorded
 
 
-def closed_loop(method: str, duration: float) -> tuple[float, str, _RecordingController]:
-    """(wall time [s], status, controller) of a rough-floor run with the drive profile."""
-    robot = load_robot()
+def closed_loop(design: str, duration: float) -> tuple[str, _Recorder]:
+    """(status, recorder) of a rough-floor run of ``design`` with the drive profile."""
     plant = Plant(load_robot(), terrain=rough_floor())
-    controller = _RecordingController(robot, method=method, drive=DriveProfile())
-    t0 = time.perf_counter()
-    log = simulate(plant, controller, duration)
-    return time.perf_counter() - t0, log.status, controller
+    controller = new_controller(design, plant)
+    recorder = _Recorder(controller)
+    return simulate(plant, controller, duration).status, recorder
 
 
 class _Aba:
@@ -108,10 +123,14 @@ class _Aba:
         return statistics.median(batches)
 
 
-def replay_us(method: str, measurements: list[Measurement], reference: list[Command], aba: _Aba) -> tuple:
-    """(median µs per tick, median µs per aba, median of the per-tick ratios) of a fresh controller fed the recorded
-    measurements, one ``pin.aba`` timed right after each tick; checks it reproduces the commands."""
-    controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
+def replay_us(design: str, measurements: list[Measurement], reference: list[Command], aba: _Aba) -> tuple:
+    """(median µs per tick, median µs per aba, median of the per-tick ratios, µs per warm aba) of a fresh controller
+    fed the recorded measurements, one ``pin.aba`` timed right after each tick; checks it reproduces the commands.
+
+    The warm aba is a batch of calls right after the replay: a tick that touches much memory (the enhanced design's)
+    leaves the aba after it with a cold cache, which slows that aba and understates the per-tick ratio.
+    """
+    controller = new_controller(design, Plant(load_robot()))
     model, data, q, v, tau = aba.model, aba.data, aba.q, aba.v, aba.tau
     ticks, abas = [], []
     worst = 0.0
@@ -129,9 +148,10 @@ def replay_us(method: str, measurements: list[Measurement], reference: list[Comm
             abs(command.wheel_current - ref.wheel_current),
         )
     if worst > 1e-9:
-        print(f"  warning: replay of {method!r} differs from the closed-loop run by {worst:.3g} A")
+        print(f"  warning: replay of {design!r} differs from the closed-loop run by {worst:.3g} A")
     ratios = [t / a for t, a in zip(ticks[1:], abas[1:], strict=True)]
-    return statistics.median(ticks[1:]) / 1e3, statistics.median(abas[1:]) / 1e3, statistics.median(ratios)
+    tick_us, aba_us = statistics.median(ticks[1:]) / 1e3, statistics.median(abas[1:]) / 1e3
+    return tick_us, aba_us, statistics.median(ratios), aba.us(500)
 
 
 def pinocchio_us(measurements: list[Measurement], method: str) -> float:
@@ -153,14 +173,14 @@ def pinocchio_us(measurements: list[Measurement], method: str) -> float:
     return statistics.median(times) / 1e3
 
 
-def period_us(method: str, duration: float, aba: _Aba) -> tuple:
+def period_us(design: str, duration: float, aba: _Aba) -> tuple:
     """(median µs per 1 ms control period of ``simulate``, median µs per aba, median per-period ratio, status).
 
     The rough floor with the drive profile. After each period ``on_tick`` times one ``pin.aba``; its own time is
     left out of the next period's.
     """
     plant = Plant(load_robot(), terrain=rough_floor())
-    controller = WholeBodyController(load_robot(), method=method, drive=DriveProfile())
+    controller = new_controller(design, plant)
     model, data, q, v, tau = aba.model, aba.data, aba.q, aba.v, aba.tau
     periods, abas = [], []
     last = [_ns()]
@@ -261,9 +281,9 @@ _CASES = {
 _STATE_FIELDS = tuple(f.name for f in dataclasses.fields(ControllerState) if f.name != "stack_status")
 
 
-def _controller(case: str, cls: type[WholeBodyController] = WholeBodyController) -> WholeBodyController:
+def _controller(case: str) -> WholeBodyController:
     kwargs = {"drive": DriveProfile(), **_CASES[case]}
-    return cls(load_robot(), **kwargs)
+    return WholeBodyController(load_robot(), **kwargs)
 
 
 def _measurement_row(m: Measurement) -> list[float]:
@@ -286,21 +306,22 @@ def save_reference(path: str, duration: float) -> None:
     arrays = {}
     for case in _CASES:
         plant = Plant(load_robot(), terrain=rough_floor())
-        c = _controller(case, _RecordingController)
+        c = _controller(case)
+        recorder = _Recorder(c)
         log = simulate(plant, c, duration)
-        records = [None] * len(c.measurements)
+        records = [None] * len(recorder.measurements)
         replayed = _controller(case)  # the closed loop's state after each tick, from a replay of its measurements
-        for k, m in enumerate(c.measurements):
+        for k, m in enumerate(recorder.measurements):
             records[k] = _tick_record(replayed, replayed.update(m))
         commands, fields, status, states = zip(*records, strict=True)
-        arrays[f"{case}/measurements"] = np.array([_measurement_row(m) for m in c.measurements])
+        arrays[f"{case}/measurements"] = np.array([_measurement_row(m) for m in recorder.measurements])
         arrays[f"{case}/commands"] = np.array(commands)
         arrays[f"{case}/fields"] = np.array(fields)
         arrays[f"{case}/status"] = np.array(status)
         arrays[f"{case}/states"] = np.array(states)
-        closed = np.array([[*x.arm_currents, x.wheel_current] for x in c.commands])
+        closed = np.array([[*x.arm_currents, x.wheel_current] for x in recorder.commands])
         gap = _worst(closed, commands)
-        print(f"{case}: {log.status}, {len(c.measurements)} ticks, replay vs closed loop {gap:.1e} A")
+        print(f"{case}: {log.status}, {len(recorder.measurements)} ticks, replay vs closed loop {gap:.1e} A")
     np.savez_compressed(path, **arrays)
     print(f"saved {path}")
 
@@ -355,37 +376,38 @@ def main() -> None:
     aba = _Aba()
     aba.us()
     runs = {}
-    for method in METHODS:
-        _, status, controller = closed_loop(method, args.duration)
-        runs[method] = (controller.measurements, controller.commands, status)
+    for design in DESIGNS:
+        status, recorder = closed_loop(design, args.duration)
+        runs[design] = (recorder.measurements, recorder.commands, status)
     rows = {}
-    for method in METHODS:
-        ticks, commands, status = runs[method]
-        samples = [replay_us(method, ticks, commands, aba) for _ in range(args.rounds)]
-        pin_us = pinocchio_us(ticks, method)
-        pin_ratio = pin_us / statistics.median(s[1] for s in samples)
-        loop = [period_us(method, args.period_duration, aba) for _ in range(max(args.rounds // 2, 2))]
-        rows[method] = (samples, pin_us, pin_ratio, loop, status, loop[-1][3], len(ticks))
-    targets = {"paper": 5, "nullspace": 6, "qp": 8}
-    print(
-        f"WholeBodyController.update, rough floor + DriveProfile(), {args.duration:g} s replayed, {args.rounds} rounds"
-    )
+    for design in DESIGNS:
+        ticks, commands, status = runs[design]
+        samples = [replay_us(design, ticks, commands, aba) for _ in range(args.rounds)]
+        breakdown = ""
+        if design in METHODS:
+            pin_us = pinocchio_us(ticks, design)
+            breakdown = f"{pin_us:.2f} µs = {pin_us / statistics.median(s[1] for s in samples):.2f}x"
+        loop = [period_us(design, args.period_duration, aba) for _ in range(max(args.rounds // 2, 2))]
+        rows[design] = (samples, breakdown, loop, status, len(ticks))
+    targets = {"paper": "5x", "nullspace": "6x", "qp": "8x", "enhanced": "-"}
+    print(f"controller update, rough floor + DriveProfile(), {args.duration:g} s replayed, {args.rounds} rounds")
     print("(each tick timed with one pin.aba right after it; ratio: median of the per-tick ratios, best round)")
-    print(f"{'method':<10}{'aba µs':>8}{'tick µs':>9}{'tick/aba':>10}{'target':>8}{'of which Pinocchio':>22}  run")
-    for method, (samples, pin_us, pin_ratio, _, status, _, n) in rows.items():
-        us, a, ratio = min(samples, key=lambda s: s[2])
-        print(
-            f"{method:<10}{a:>8.2f}{us:>9.2f}{ratio:>9.2f}x{targets[method]:>7}x{pin_us:>12.2f} µs = {pin_ratio:.2f}x"
-            f"  {status} ({n} ticks)"
-        )
+    print("(warm: tick µs over a batch of pin.aba right after the round, for ticks that leave the cache cold)")
+    header = f"{'design':<10}{'aba µs':>8}{'tick µs':>9}{'tick/aba':>10}{'warm aba µs':>13}{'tick/warm':>11}"
+    print(f"{header}{'target':>8}{'of which Pinocchio':>22}  run")
+    for design, (samples, breakdown, _, status, n) in rows.items():
+        us, a, ratio, warm = min(samples, key=lambda s: s[2])
+        figures = f"{design:<10}{a:>8.2f}{us:>9.2f}{ratio:>9.2f}x{warm:>13.2f}{us / warm:>10.2f}x"
+        print(f"{figures}{targets[design]:>8}{breakdown:>22}  {status} ({n} ticks)")
     print(
         f"\none 1 ms control period of simulate() (measurement + controller + 10 plant steps + log row), "
         f"{args.period_duration:g} s runs"
     )
-    print(f"{'method':<10}{'aba µs':>8}{'period µs':>11}{'period/aba':>12}{'target':>8}{'real time':>11}  status")
-    for method, (_, _, _, loop, _, loop_status, _) in rows.items():
-        us, a, ratio, _ = min(loop, key=lambda s: s[2])
-        print(f"{method:<10}{a:>8.2f}{us:>11.1f}{ratio:>11.1f}x{25:>7}x{1000.0 / us:>10.1f}x  {loop_status}")
+    print(f"{'design':<10}{'aba µs':>8}{'period µs':>11}{'period/aba':>12}{'target':>8}{'real time':>11}  status")
+    for design, (_, _, loop, _, _) in rows.items():
+        us, a, ratio, loop_status = min(loop, key=lambda s: s[2])
+        target = "25x" if design in METHODS else "-"
+        print(f"{design:<10}{a:>8.2f}{us:>11.1f}{ratio:>11.1f}x{target:>8}{1000.0 / us:>10.1f}x  {loop_status}")
     if not args.no_compile_times:
         print()
         compile_times(args.per_kernel)
