@@ -24,16 +24,22 @@ from wbc_twmm.simulation import simulate
 from wbc_twmm.terrain import flat_floor
 
 NOMINAL = load_robot()
+PAYLOAD = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 0.5))  # unknown to the model
 
 
-def _observe(plant_params: RobotParams, drive: DriveProfile | None, duration: float):
-    """Run the paper's controller on a flat floor; feed the nominal model's observer the plant's true state."""
+def _observe(
+    plant_params: RobotParams, drive: DriveProfile | None, duration: float, adapt_until=math.inf, converge=False
+):
+    """Run the paper's controller on a flat floor; feed the nominal model's observer the plant's true state.
+
+    The observer adapts until ``adapt_until`` [s], then holds (with ``converge``, its last stage keeps converging).
+    """
     plant = Plant(load_robot(plant_params), terrain=flat_floor())
     observer = BalancePointObserver(NOMINAL)
     rows = []
 
     def tick(plant: Plant, _controller) -> None:
-        offset = observer.update(plant.q, plant.v)
+        offset = observer.update(plant.q, plant.v, plant.t < adapt_until, converge)
         cog_lead = pin.centerOfMass(NOMINAL.model, NOMINAL.data, plant.q)[0] - plant.q[0]
         rows.append((offset, cog_lead))
 
@@ -54,17 +60,32 @@ def test_an_unmodelled_payload_is_the_mass_moment_the_model_misses():
     """0.5 kg more on the last link, standing: the observer of the nominal model converges to (M_t·G_t − M·G)/M along
     x, the difference of the two models' mass moments about the contact at the plant's configuration (Pinocchio's
     centerOfMass of each, no momentum)."""
-    payload = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 0.5))
-    plant, rows = _observe(payload, None, 8.0)
+    plant, rows = _observe(PAYLOAD, None, 8.0)
+    expected = _missed_mass_moment(plant)
+    assert abs(expected) > 1e-3  # millimetres: the offset that left the robot 9.5 cm short
+    assert rows[-1, 0] == pytest.approx(expected, rel=0.02)
+
+
+def test_a_converging_hold_completes_the_start_up_lag_on_the_estimate_reached():
+    """The payload plant caught from its switch-on pose; the observer adapts for the 1 s a robot stands before its
+    drive, then holds. A plain hold keeps the three stages' lag (about 40% of the offset); a converging one settles
+    on the second stage, which lags about half as much, whatever the state does meanwhile."""
+    held = _observe(PAYLOAD, None, 4.0, adapt_until=1.0)[1][-1, 0]
+    plant, rows = _observe(PAYLOAD, None, 4.0, adapt_until=1.0, converge=True)
+    expected = _missed_mass_moment(plant)
+    assert abs(held / expected - 1.0) > 0.3
+    assert abs(rows[-1, 0] / expected - 1.0) < 0.5 * abs(held / expected - 1.0)
+
+
+def _missed_mass_moment(plant: Plant) -> float:
+    """(M_t·G_t − M·G)/M along x about the contact at the plant's configuration [m]: the offset the model misses."""
     contact = plant.q[NOMINAL.joints["base_x"].idx_q]  # the axle's x, the contact's on a flat floor
 
     def moment(robot):
         lead = pin.centerOfMass(robot.model, robot.model.createData(), plant.q)[0] - contact
         return pin.computeTotalMass(robot.model) * lead
 
-    expected = (moment(plant.robot) - moment(NOMINAL)) / pin.computeTotalMass(NOMINAL.model)
-    assert abs(expected) > 1e-3  # millimetres: the offset that left the robot 9.5 cm short
-    assert rows[-1, 0] == pytest.approx(expected, rel=0.02)
+    return (moment(plant.robot) - moment(NOMINAL)) / pin.computeTotalMass(NOMINAL.model)
 
 
 def test_holding_freezes_the_estimate_and_the_state_round_trips():

@@ -121,6 +121,15 @@ def test_an_unmodelled_tool_payload_arrives_without_drive_integrals(shared_runs)
     _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "payload", plant_params=payload)
 
 
+def test_a_plant_with_other_masses_and_lengths_arrives_no_later_than_with_the_papers_rrc(shared_runs):
+    """Every mass and length off the model's by up to 20% (random plant 5 of docs/enhanced_design.py's robustness
+    set). The balance-point observer reaches only part of the offset in the 1 s the robot stands; while it held that
+    part through the drive the robot arrived at 10.99 s against the paper with RRC's 10.89 s; converging on the second
+    stage while the robot drives, it arrives at 10.4 s (docs/enhanced.md, item 12)."""
+    plant = RobotParams(masses=(11.7915, 1.2213, 0.8433, 0.5694), lengths=(0.132, 0.2193, 0.1673, 0.183))
+    _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "random-plant", plant_params=plant)
+
+
 def test_gains_without_drive_integrals_leave_no_state_counting_up():
     """The design's K_ix = K_ia = 0: the unused integral stays put (the certificate's equilibrium then exists on a
     plant the model misjudges, where the drive error settles away from zero without the balance-point observer), and

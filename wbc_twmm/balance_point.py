@@ -22,7 +22,10 @@ both sides of the balance (the derivative of L_c inside the same filter, so noth
 the same low-pass, advanced only while ``adapt`` is true, give the estimate δ̂ = (g/(s + g))³·δ. The plate edges'
 corner contacts put short moments into r, which those stages smooth (with one stage the estimate follows them
 after the drive: ``docs/enhanced.md``, item 12), and a controller holds δ̂ while the robot drives, where a
-misjudged plant's momentum error (∝ its accelerations) would enter it.
+misjudged plant's momentum error (∝ its accelerations) would enter it. A hold with ``converge`` freezes only the
+second stage and lets the third settle on it: when the robot starts to drive before the three stages have
+converged (they lag a step by 42% after 1 s at g = 3 rad/s, the second stage alone by 20%), δ̂ completes that lag
+on the estimate reached, with nothing of the state fed back.
 """
 
 from __future__ import annotations
@@ -75,13 +78,15 @@ class BalancePointObserver(_Stateful):
         """Restart with the estimate ``offset`` [m] (the gated stages at it, the first at rest)."""
         self._state[:] = (0.0, float(offset), float(offset))
 
-    def update(self, q: np.ndarray, v: np.ndarray, adapt: bool = True) -> float:
+    def update(self, q: np.ndarray, v: np.ndarray, adapt: bool = True, converge: bool = False) -> float:
         """One tick at the model configuration ``q`` and velocity ``v`` (the controller's estimate); returns δ̂ [m].
 
         Args:
             q: configuration of the robot's model (``robot.model.nq``), the axle's position included.
             v: its velocity (``robot.model.nv``): the axle's speed, the wheel's absolute rate, body and links.
             adapt: advance the second and third stages; ``False`` holds δ̂ (the first stage always runs).
+            converge: while not adapting, advance the third stage on the held second one, so that δ̂ settles on the
+                estimate reached when adapting stopped (module docstring).
         """
         model, data = self.robot.model, self._data
         pin.computeCentroidalMomentum(model, data, q, v)
@@ -97,5 +102,6 @@ class BalancePointObserver(_Stateful):
         state[0] += self._step * (-(axle_speed * linear[2]) / weight - arm_x - lead - state[0])
         if adapt:
             state[1] += self._step * (lead + state[0] - state[1])
+        if adapt or converge:
             state[2] += self._step * (state[1] - state[2])
         return float(state[2])

@@ -200,8 +200,10 @@ class EnhancedController(NotCopyable):
             needs at the nominal pose, so that the wheel law is at rest there too: the static offset of a plant the
             model misjudges (a payload, other masses or lengths) is corrected without an integral of the drive
             error. It adapts while the robot stands before its drive and once it has come to rest after it (axle
-            slower than :data:`BALANCE_POINT_SPEED`), and holds while the robot drives (``docs/enhanced.md``,
-            item 12). ``False``: no such correction (then give the gains drive integrals, K_ix and K_ia, for it).
+            slower than :data:`BALANCE_POINT_SPEED`); while the robot drives, the estimate is not fed by the state
+            but settles on the one reached before the drive (the last stage converging on the held second), and
+            between the drive's end and rest it holds (``docs/enhanced.md``, item 12). ``False``: no such
+            correction (then give the gains drive integrals, K_ix and K_ia, for it).
         balance_point_cutoff: g [rad/s] of the observer's three low-pass stages.
         cog_joints: ``"body+arm"`` (eq 31's stack over θ0..θ3) or ``"arm"``.
         lqg: the output-feedback loop on top: ``True``: :func:`enhanced_loop` for these gains, ``False`` (default)
@@ -434,7 +436,8 @@ class EnhancedController(NotCopyable):
 
         The observer sees the model at the estimated link-side pose and rates (``_q``, ``_v``), the axle rolling at
         θ̇w times the loaded radius, and adapts while the robot stands before its drive or, after it, has slowed
-        below :data:`BALANCE_POINT_SPEED`.
+        below :data:`BALANCE_POINT_SPEED`; while the robot drives its estimate settles on the start-up one
+        (``converge``), after the drive it holds.
         """
         q, v = self._balance_q, self._balance_v
         q[self._q_cols], v[self._v_cols] = self._q[self._q_cols], self._v[self._v_cols]
@@ -442,8 +445,9 @@ class EnhancedController(NotCopyable):
         v[self._base_x] = self.robot.rolling_radius * wheel_rate
         drive = self.drive
         standing = drive is None or t < drive.start
+        driving = drive is not None and drive.start <= t < drive.end
         settled = drive is not None and t >= drive.end and abs(v[self._base_x]) < BALANCE_POINT_SPEED
-        offset = self._balance.update(q, v, adapt=standing or settled)
+        offset = self._balance.update(q, v, adapt=standing or settled, converge=driving)
         self._cog_shift = -offset * self._upper_share  # the model's body + arm COG where the true one is held
 
     def _set_cog_target(self, drive: tuple[float, float, float, float], body_acc: float) -> np.ndarray:
