@@ -57,7 +57,7 @@ from wbc_twmm import load_robot
 from wbc_twmm.balance import DriveProfile
 from wbc_twmm.controller import METHODS, ControllerState, WholeBodyController
 from wbc_twmm.enhanced import EnhancedController, enhanced_gains
-from wbc_twmm.plant import Command, Measurement, Plant
+from wbc_twmm.plant import Command, Measurement, Plant, SensorParams
 from wbc_twmm.simulation import simulate
 from wbc_twmm.terrain import rough_floor
 
@@ -68,11 +68,14 @@ DESIGNS = (*METHODS, "enhanced")
 """The rows: the paper's controller per stack method, and the enhanced design (issue #17)."""
 
 
-def new_controller(design: str, plant: Plant) -> WholeBodyController | EnhancedController:
-    """A fresh controller of ``design`` (a stack method, or ``"enhanced"``) on the nominal model, default drive."""
+def new_controller(design: str, sensors: SensorParams) -> WholeBodyController | EnhancedController:
+    """A fresh controller of ``design`` (a stack method, or ``"enhanced"``) on the nominal model, default drive.
+
+    ``sensors``: the plant's sensor model (the enhanced design reads where its accelerometer is mounted).
+    """
     robot = load_robot()
     if design == "enhanced":
-        height = plant.sensors.accelerometer_height
+        height = sensors.accelerometer_height
         return EnhancedController(robot, enhanced_gains(robot), drive=DriveProfile(), accelerometer_height=height)
     return WholeBodyController(robot, method=design, drive=DriveProfile())
 
@@ -97,7 +100,7 @@ class _Recorder:
 def closed_loop(design: str, duration: float) -> tuple[str, _Recorder]:
     """(status, recorder) of a rough-floor run of ``design`` with the drive profile."""
     plant = Plant(load_robot(), terrain=rough_floor())
-    controller = new_controller(design, plant)
+    controller = new_controller(design, plant.sensors)
     recorder = _Recorder(controller)
     return simulate(plant, controller, duration).status, recorder
 
@@ -130,7 +133,7 @@ def replay_us(design: str, measurements: list[Measurement], reference: list[Comm
     The warm aba is a batch of calls right after the replay: a tick that touches much memory (the enhanced design's)
     leaves the aba after it with a cold cache, which slows that aba and understates the per-tick ratio.
     """
-    controller = new_controller(design, Plant(load_robot()))
+    controller = new_controller(design, SensorParams())  # the closed loop's plant's sensors
     model, data, q, v, tau = aba.model, aba.data, aba.q, aba.v, aba.tau
     ticks, abas = [], []
     worst = 0.0
@@ -180,7 +183,7 @@ def period_us(design: str, duration: float, aba: _Aba) -> tuple:
     left out of the next period's.
     """
     plant = Plant(load_robot(), terrain=rough_floor())
-    controller = new_controller(design, plant)
+    controller = new_controller(design, plant.sensors)
     model, data, q, v, tau = aba.model, aba.data, aba.q, aba.v, aba.tau
     periods, abas = [], []
     last = [_ns()]
