@@ -28,7 +28,11 @@ PAYLOAD = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[
 
 
 def _observe(
-    plant_params: RobotParams, drive: DriveProfile | None, duration: float, adapt_until=math.inf, converge=False
+    plant_params: RobotParams,
+    drive: DriveProfile | None,
+    duration: float,
+    adapt_until: float = math.inf,
+    converge: bool = False,
 ):
     """Run the paper's controller on a flat floor; feed the nominal model's observer the plant's true state.
 
