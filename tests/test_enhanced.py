@@ -41,6 +41,7 @@ from wbc_twmm.lqg import (
     simulate_linear,
     simulate_output_feedback,
 )
+from wbc_twmm.model import urdf_text
 from wbc_twmm.params import RobotParams, heavier, longer
 from wbc_twmm.plant import Measurement, Plant
 from wbc_twmm.scenarios import metrics, rough_floor
@@ -121,6 +122,15 @@ def test_an_unmodelled_tool_payload_arrives_without_drive_integrals(shared_runs)
     _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "payload", plant_params=payload)
 
 
+def test_a_tool_payload_twice_the_last_links_mass_arrives_with_rrc_set_for_it(shared_runs):
+    """1 kg at the tool (the last link's 0.5 kg three times over). With K_r by eq 20 on the model's inertia (37.8 on
+    joint 2, where the arm's inertia makes it 16) the robot fell during the drive, and the paper with RRC arrived
+    at 15.33 s; with K_r set for the payload identified at switch-on it arrives at 11.7 s (docs/enhanced.md, item
+    13)."""
+    payload = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 1.0))
+    _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "payload-1kg", plant_params=payload)
+
+
 def test_a_plant_with_other_masses_and_lengths_arrives_no_later_than_with_the_papers_rrc(shared_runs):
     """Every mass and length off the model's by up to 20% (random plant 5 of docs/enhanced_design.py's robustness
     set). The balance-point observer reaches only part of the offset in the 1 s the robot stands; while it held that
@@ -173,6 +183,51 @@ def test_enhanced_gains_follow_eq_20_per_joint():
     assert gains.kvd_hf > 0.0
 
 
+def _switched_on(plant_params: RobotParams, **options) -> EnhancedController:
+    """The enhanced controller after its first tick on ``plant_params``' robot, switched on at rest."""
+    controller = EnhancedController(NOMINAL, **options)
+    controller.update(Plant(load_robot(plant_params)).measure())
+    return controller
+
+
+def test_the_reaction_gains_follow_eq_20_for_the_payload_identified_at_switch_on():
+    """K_r = 4/M_kk of the plant that carries 0.8 kg at its tool (Pinocchio's crba of that plant's own model), on
+    the joints eq 20 does not cap; the cap scaled by the same ratio; the model's gains on the nominal plant."""
+    masses = NOMINAL.params.masses
+    plant = RobotParams(masses=(*masses[:3], masses[3] + 0.8))
+    controller = _switched_on(plant)
+    assert controller.payload.mass == pytest.approx(0.8, rel=1e-3)  # the switch-on pose is not exactly at rest
+    pose = np.array([0.0, *NOMINAL.params.nominal_arm_pose])
+    true_inertia = load_robot(plant).mass_matrix_diagonal(pose)[1:]
+    kr = controller._rrc_task.kr[:3]
+    np.testing.assert_allclose(kr[:2], 4.0 / true_inertia[:2], rtol=2e-3)
+    model_inertia = NOMINAL.mass_matrix_diagonal(pose)[1:]
+    assert kr[2] == pytest.approx(enhanced_gains(NOMINAL).kr[2] * model_inertia[2] / true_inertia[2], rel=2e-3)
+    nominal = _switched_on(RobotParams())
+    assert abs(nominal.payload.mass) < 1e-4  # kg: the encoders are quantised
+    np.testing.assert_allclose(nominal._rrc_task.kr[:3], enhanced_gains(NOMINAL).kr, rtol=1e-6)
+    unidentified = _switched_on(plant, identify_payload=False)
+    np.testing.assert_array_equal(unidentified._rrc_task.kr[:3], enhanced_gains(NOMINAL).kr)
+
+
+def test_a_lighter_arm_than_the_model_keeps_the_models_reaction_gains():
+    masses = NOMINAL.params.masses
+    controller = _switched_on(RobotParams(masses=(*masses[:3], masses[3] - 0.2)))
+    assert controller.payload.mass == pytest.approx(-0.2, rel=1e-2)
+    np.testing.assert_array_equal(controller._rrc_task.kr[:3], enhanced_gains(NOMINAL).kr)
+
+
+def test_the_certificate_calls_a_heavier_payload_stable_only_with_the_gains_set_for_it():
+    """1.25 kg at the tool: eq 20 on the model's inertia leaves the standing loop unstable, on the identified one
+    it is stable (docs/enhanced.md, item 13)."""
+    masses = NOMINAL.params.masses
+    plant = load_robot(RobotParams(masses=(*masses[:3], masses[3] + 1.25)))
+    for identify, stable in ((False, False), (True, True)):
+        make = lambda _, i=identify: EnhancedController(NOMINAL, identify_payload=i)  # noqa: E731
+        certificate = closed_loop_eigenvalues(make, plant)
+        assert certificate.stable is stable, identify
+
+
 def test_enhanced_controller_reads_sensors_only_and_rejects_bad_input():
     controller = EnhancedController(NOMINAL)
     m = Plant(NOMINAL).measure()
@@ -188,6 +243,15 @@ def test_enhanced_controller_reads_sensors_only_and_rejects_bad_input():
         EnhancedController(NOMINAL, lqg="yes")  # not silently left off
     with pytest.raises(ValueError, match="design"):
         rough_floor(design="magic", duration=0.01)
+
+
+def test_identifying_the_payload_needs_a_frame_to_put_it_at(tmp_path):
+    path = tmp_path / "no_tool.urdf"
+    path.write_text(urdf_text().replace('<joint name="tool"', '<joint name="flange"'))
+    robot = load_robot(urdf_path=path)
+    with pytest.raises(ValueError, match="identify_payload.*'tool'"):
+        EnhancedController(robot)
+    assert EnhancedController(robot, identify_payload=False).payload is None
 
 
 def test_the_bounds_filter_has_the_zero_phase_filters_magnitude():

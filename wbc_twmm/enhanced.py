@@ -58,6 +58,7 @@ from .lqg import PlantLoopDesign, PlantLqgLoop, design_plant_loop
 from .model import BODY_ARM_JOINTS, TwmmRobot
 from .observers import PseudoDifferentiator
 from .params import ARM_JOINTS
+from .payload import PayloadEstimate, identify_point_payload, point_mass_inertia
 from .plant import Command, Measurement
 from .stack import TaskStack
 from .tasks import ResonanceRatioTask
@@ -103,6 +104,9 @@ VERTICAL_FEEDFORWARD_CUTOFF = 100.0
 """Cutoff [rad/s] of the two pseudo-derivatives that turn the vertical acceleration's load deflection into the
 motors' feedforward acceleration (``vertical_acceleration``): 50-200 all lower z on the floors measured, 100 the
 most (``docs/enhanced.md``, item 11)."""
+
+PAYLOAD_FRAME = "tool"
+"""Where :class:`EnhancedController` assumes the payload it identifies at switch-on (``identify_payload``)."""
 
 LOAD_RATE_CUTOFF = 10.0
 """Cutoff [rad/s] of the pseudo-derivative of the inertial-load deflection (``base_acceleration``) that enters the
@@ -206,13 +210,25 @@ class EnhancedController(NotCopyable):
             correction (then give the gains drive integrals, K_ix and K_ia, for it).
         balance_point_cutoff: g [rad/s] of the observer's three low-pass stages.
         cog_joints: ``"body+arm"`` (eq 31's stack over θ0..θ3) or ``"arm"``.
+        identify_payload: set K_r by eq 20 for the load the arm carries: at switch-on the motors' holding torques,
+            against the model's gravity at the links' pose θm − τ/K, give the point mass at :data:`PAYLOAD_FRAME`
+            that the model misses (:func:`~wbc_twmm.payload.identify_point_payload`, kept in :attr:`payload`; a
+            negative fit counts as none), and each joint's K_r is the gains' times M_kk/(M_kk + ΔM_kk), M_kk the
+            model's link-side inertia at the nominal pose and ΔM_kk the payload's there
+            (:func:`~wbc_twmm.payload.point_mass_inertia`): eq 20's K_r = 4/M_a for the inertia the arm really has,
+            and never above the gains' (``docs/enhanced.md``, item 13). ``False``: the gains' K_r.
         lqg: the output-feedback loop on top: ``True``: :func:`enhanced_loop` for these gains, ``False`` (default)
             none, or a :class:`~wbc_twmm.lqg.PlantLoopDesign` (``docs/enhanced.md``: measured; on the real
             plant it changes z by −2% to +8%, though the linearised loop predicts −6% to −20%).
 
     Raises:
         ValueError: an unknown method or ``cog_joints``, bad gains, gains with the body-angle estimator
-            (this controller reads the inclinometer as an angle sensor), or a bad ``balance_point_cutoff``.
+            (this controller reads the inclinometer as an angle sensor), a bad ``balance_point_cutoff``, or
+            ``identify_payload`` on a model without the frame :data:`PAYLOAD_FRAME`.
+
+    Attributes:
+        payload: the payload identified at switch-on (``identify_payload``; ``None`` before the first tick or
+            without it).
     """
 
     def __init__(
@@ -233,6 +249,7 @@ class EnhancedController(NotCopyable):
         balance_point: bool = True,
         balance_point_cutoff: float = DEFAULT_BALANCE_POINT_CUTOFF,
         cog_joints: str = "body+arm",
+        identify_payload: bool = True,
         lqg: PlantLoopDesign | bool = False,
     ) -> None:
         if method not in METHODS:
@@ -303,6 +320,12 @@ class EnhancedController(NotCopyable):
         self._cog_shift = 0.0
         self._calibration = np.zeros(3)
         self._started = False
+        self.identify_payload = bool(identify_payload)
+        if self.identify_payload and not model.existFrame(PAYLOAD_FRAME):
+            raise ValueError(f"identify_payload: the model has no frame {PAYLOAD_FRAME!r} to carry the payload")
+        self._nominal_q = robot.configuration(nominal)
+        self._link_inertia = robot.mass_matrix_diagonal(nominal)[1:]  # M_kk of the arm joints [kg·m²]
+        self.payload: PayloadEstimate | None = None
         self.last: ControllerState | None = None
         if lqg is True:
             lqg = enhanced_loop(robot, gains, rrc)
@@ -468,6 +491,8 @@ class EnhancedController(NotCopyable):
         """First tick: the holding torques calibrate τint (as the paper's controller does) and start the observers."""
         held = self._arm_kt * m.arm_currents
         self._calibration = held - nle
+        if self.identify_payload:
+            self._set_reaction_gains_for_the_payload(m, held)
         self._arm_dob.reset(0.0, held)
         self._rtob.reset(0.0, 0.0)
         self._wheel_dob.reset(0.0, self._wheel_kt * m.wheel_current)
@@ -475,6 +500,16 @@ class EnhancedController(NotCopyable):
             self._balance.reset()
         self._cog_shift = 0.0
         self.reset_wheel_command(m)
+
+    def _set_reaction_gains_for_the_payload(self, m: Measurement, held: np.ndarray) -> None:
+        """Identify the payload from the holding torques ``held`` [N·m] and scale K_r for it (``identify_payload``)."""
+        model, data = self.robot.model, self._nle_data
+        q = self._q.copy()  # the motor-side pose :meth:`_rigid_torque` left, the links where the springs hold them
+        q[self._q_arm] = np.asarray(m.motor_angles, dtype=float) - held / self._stiffness
+        self.payload = identify_point_payload(model, data, q, held, self.robot.v_arm, PAYLOAD_FRAME)
+        mass = max(self.payload.mass, 0.0)
+        added = point_mass_inertia(model, data, self._nominal_q, mass, self.robot.v_arm, PAYLOAD_FRAME)
+        self._rrc_task.set_reaction_gain(np.asarray(self.gains.kr) * self._link_inertia / (self._link_inertia + added))
 
     def reset_wheel_command(self, m: Measurement) -> None:
         """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest.

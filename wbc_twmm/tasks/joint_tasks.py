@@ -201,6 +201,10 @@ class ResonanceRatioTask(JointSpaceTask):
         if kd is not None:
             self.kd[:n] = gain_vector(f"{self.name}.kvn", kd, n)
 
+    def set_reaction_gain(self, kr: Gain) -> None:
+        """Set K_r [rad/(s²·N·m)] over the acting joints (eq 37), e.g. for the load the arm was found to carry."""
+        self.kr[: self._n_act] = gain_vector(f"{self.name}.kr", kr, self._n_act)
+
     def update(self, configuration: Configuration) -> None:
         """Refresh the desired acceleration (eq 35-37); the errors are formed when read.
 
