@@ -28,13 +28,14 @@ What makes the design better than the paper's is its gains, :func:`enhanced_gain
 :mod:`wbc_twmm.bound`), K_r per joint from eq 20, the COG's z row damped on its own (``Gains.khv_z``) and no
 integrals of the drive error; where the robot balances: the :class:`~wbc_twmm.balance_point.BalancePointObserver`
 (the momentum balance about the wheel's contact) gives the COG offset a plant the model misjudges has, which the
-integrals used to find by storing the drive's lag (``balance_point``); and its COG estimate: the static deflection,
-and the links' rate, count the inertial load of the base's
-measured accelerations (``base_acceleration``, issue item 1 in the form that works here); and the accelerometer's
-vertical axis (``vertical_acceleration``): the load of the body's vertical acceleration, which no other sensor sees
-as it happens, in that estimate and fed forward to the motors, so that the springs carry it before the links move
-(the plate edges' shock through the tyre, where most of the z error was left). The numbers, and why the
-structural options are off by default (the arm-only task arrives later, the link-side COG rings more), are in
+integrals used to find by storing the drive's lag (``balance_point``); the load the arm carries: eq 20's K_r set
+for the payload at the tool that the motors' holding torques at switch-on show (``identify_payload``,
+:mod:`wbc_twmm.payload`); and its COG estimate: the static deflection, and the links' rate, count the inertial load
+of the base's measured accelerations (``base_acceleration``, issue item 1 in the form that works here); and the
+accelerometer's vertical axis (``vertical_acceleration``): the load of the body's vertical acceleration, which no
+other sensor sees as it happens, in that estimate and fed forward to the motors, so that the springs carry it before
+the links move (the plate edges' shock through the tyre, where most of the z error was left). The numbers, and why
+the structural options are off by default (the arm-only task arrives later, the link-side COG rings more), are in
 ``docs/enhanced.md``.
 """
 
@@ -91,7 +92,8 @@ accelerations (``base_acceleration``; ``docs/enhanced.md``)."""
 REACTION_GAIN_CAP = 60.0
 """Largest K_r [1/(kg·m²)] of :func:`enhanced_gains`: eq 20 gives 247 on joint 3, near the RRC loop's instability at
 the sampling rate (between 250 and 300 in the certificate). At 100 (session 9's cap, about one point more z
-reduction) a tool payload of 0.75 kg that the model does not know runs the robot away (measured; at 60 it arrives),
+reduction) a tool payload of 0.75 kg that the model does not know runs the robot away (measured before
+``identify_payload`` scaled K_r for the payload; at 60 it arrives),
 and the certificate stays stable with the joint 2-3 rotor inertias from 0.25 to 4 times the model's, the widest
 tried (at 100: from 0.45; ``docs/enhanced.md``, items 9 and 12)."""
 
