@@ -210,6 +210,15 @@ def test_the_reaction_gains_follow_eq_20_for_the_payload_identified_at_switch_on
     np.testing.assert_array_equal(unidentified._rrc_task.kr[:3], enhanced_gains(NOMINAL).kr)
 
 
+def test_the_run_log_records_the_payload_and_the_reaction_gains_in_use():
+    masses = NOMINAL.params.masses
+    log = rough_floor(design="enhanced", plant_params=RobotParams(masses=(*masses[:3], masses[3] + 0.8)), duration=0.01)
+    identified = log.metadata["identified"]
+    assert identified["payload_mass"] == pytest.approx(0.8, rel=1e-3)
+    assert identified["reaction_gains"][1] < log.metadata["gains"]["kr"][1]
+    assert "identified" not in rough_floor(design="paper", duration=0.01).metadata
+
+
 def test_a_lighter_arm_than_the_model_keeps_the_models_reaction_gains():
     masses = NOMINAL.params.masses
     controller = _switched_on(RobotParams(masses=(*masses[:3], masses[3] - 0.2)))

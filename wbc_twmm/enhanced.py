@@ -513,6 +513,18 @@ class EnhancedController(NotCopyable):
         added = point_mass_inertia(model, data, self._nominal_q, mass, self.robot.v_arm, PAYLOAD_FRAME)
         self._rrc_task.set_reaction_gain(np.asarray(self.gains.kr) * self._link_inertia / (self._link_inertia + added))
 
+    def identified(self) -> dict:
+        """What the controller found on the robot at switch-on, JSON-ready (a run log's ``identified`` entry).
+
+        ``payload_mass`` [kg]: the fit of ``identify_payload`` (``None`` without it or before the first tick);
+        ``reaction_gains``: the K_r [rad/(s²·N·m)] in use on the arm joints, which the gains' ``kr`` give only when
+        no payload was found.
+        """
+        return {
+            "payload_mass": None if self.payload is None else self.payload.mass,
+            "reaction_gains": self._rrc_task.kr[: len(self.gains.kr)].tolist(),
+        }
+
     def reset_wheel_command(self, m: Measurement) -> None:
         """Restart the wheel's integrated command (eq 43) at the measured wheel angle, at rest.
 

@@ -193,7 +193,9 @@ def simulate(
         on_tick: optional callback ``f(plant, controller)`` after every control tick (e.g. a live viewer).
 
     Returns:
-        The log; ``log.status`` is ``completed``, ``fell``, ``nonfinite`` or ``sensor_fault``.
+        The log; ``log.status`` is ``completed``, ``fell``, ``nonfinite`` or ``sensor_fault``. Its metadata holds
+        the run's settings and, for an :class:`~wbc_twmm.enhanced.EnhancedController`, what it identified at
+        switch-on (``identified``: :meth:`~wbc_twmm.enhanced.EnhancedController.identified`).
 
     Raises:
         TypeError: an argument of the wrong type (the message names it; ``True`` is not a number).
@@ -255,6 +257,7 @@ def simulate(
         "method": controller.method,
         "rrc": controller.rrc,
         "gains": controller.gains.as_dict(),
+        **({"identified": controller.identified()} if isinstance(controller, EnhancedController) else {}),
         "nominal_params": controller.robot.params.as_dict(),
         "plant_params": plant.robot.params.as_dict(),
         "terrain": plant.terrain.as_list(),
