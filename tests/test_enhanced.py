@@ -199,15 +199,15 @@ def test_the_reaction_gains_follow_eq_20_for_the_payload_identified_at_switch_on
     assert controller.payload.mass == pytest.approx(0.8, rel=1e-3)  # the switch-on pose is not exactly at rest
     pose = np.array([0.0, *NOMINAL.params.nominal_arm_pose])
     true_inertia = load_robot(plant).mass_matrix_diagonal(pose)[1:]
-    kr = controller._rrc_task.kr[:3]
+    kr = np.array(controller.identified()["reaction_gains"])
     np.testing.assert_allclose(kr[:2], 4.0 / true_inertia[:2], rtol=2e-3)
     model_inertia = NOMINAL.mass_matrix_diagonal(pose)[1:]
     assert kr[2] == pytest.approx(enhanced_gains(NOMINAL).kr[2] * model_inertia[2] / true_inertia[2], rel=2e-3)
     nominal = _switched_on(RobotParams())
     assert abs(nominal.payload.mass) < 1e-4  # kg: the encoders are quantised
-    np.testing.assert_allclose(nominal._rrc_task.kr[:3], enhanced_gains(NOMINAL).kr, rtol=1e-6)
+    np.testing.assert_allclose(nominal.identified()["reaction_gains"], enhanced_gains(NOMINAL).kr, rtol=1e-6)
     unidentified = _switched_on(plant, identify_payload=False)
-    np.testing.assert_array_equal(unidentified._rrc_task.kr[:3], enhanced_gains(NOMINAL).kr)
+    np.testing.assert_array_equal(unidentified.identified()["reaction_gains"], enhanced_gains(NOMINAL).kr)
 
 
 def test_the_run_log_records_the_payload_and_the_reaction_gains_in_use():
@@ -223,7 +223,7 @@ def test_a_lighter_arm_than_the_model_keeps_the_models_reaction_gains():
     masses = NOMINAL.params.masses
     controller = _switched_on(RobotParams(masses=(*masses[:3], masses[3] - 0.2)))
     assert controller.payload.mass == pytest.approx(-0.2, rel=1e-2)
-    np.testing.assert_array_equal(controller._rrc_task.kr[:3], enhanced_gains(NOMINAL).kr)
+    np.testing.assert_array_equal(controller.identified()["reaction_gains"], enhanced_gains(NOMINAL).kr)
 
 
 def test_the_certificate_calls_a_heavier_payload_stable_only_with_the_gains_set_for_it():

@@ -200,6 +200,9 @@ def test_joint_space_tasks(robot):
     np.testing.assert_allclose(rrc.error_rate, [1.0, -2.0, 2.0, 0.0])  # θ0's row is q̈ = 0: no error reported
     assert rrc.dim == 4 and rrc.jacobian[3, robot.joints["body"].idx_v] == 1.0
     np.testing.assert_allclose(rrc.drift, 0.0)
+    rrc.set_reaction_gain([0.25, 1.0, 2.0])  # eq 37's −K_r·τ_reac with the new gains, the rest as before
+    rrc.update(config)
+    np.testing.assert_allclose(rrc.acceleration, [30.0 - 0.5, -40.0 + 4.0, 20.0, 0.0])
 
 
 def test_bad_inputs_raise_clear_errors(robot, panda):
@@ -229,6 +232,8 @@ def test_bad_inputs_raise_clear_errors(robot, panda):
     rrc = ResonanceRatioTask(model, ARM, kpn=1.0, kvn=1.0, kr=1.0)
     with pytest.raises(ValueError, match="tau_reac must be finite"):
         rrc.set_reaction_torque([0.0, np.inf, 0.0])
+    with pytest.raises(ValueError, match="rrc.kr must be non-negative"):
+        rrc.set_reaction_gain([1.0, -1.0, 1.0])
     with pytest.raises(ValueError, match="also acting"):
         ResonanceRatioTask(model, ARM, kpn=1.0, kvn=1.0, kr=1.0, zero_joints=("arm1",))
     with pytest.raises(TaskTargetError, match="set_target"):
