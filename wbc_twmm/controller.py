@@ -455,7 +455,7 @@ def _sensor_vector(m: Measurement, name: str, size: int) -> np.ndarray:
         values = np.asarray(getattr(m, name), dtype=float)
     except (TypeError, ValueError):
         values = np.full(1, np.nan)
-    if values.shape != (size,) or not np.all(np.isfinite(values)):
+    if values.shape != (size,) or not np.isfinite(values).all():
         raise SensorFault(f"sensor values {name} must be {size} finite numbers, got {values!r}")
     return np.ascontiguousarray(values)
 

@@ -96,11 +96,9 @@ def _floats(value: float | np.ndarray, size: int) -> list[float]:
     The per-tick arithmetic of the observers runs on floats: for a few joints, array operations cost more in call
     overhead than in work.
     """
-    if isinstance(value, np.ndarray) and value.shape == (size,):
-        return value.tolist()
     if isinstance(value, float):
         return [value] * size
-    return np.broadcast_to(np.asarray(value, dtype=float), (size,)).tolist()
+    return _array(value, size).tolist()
 
 
 def _kernels():
@@ -111,8 +109,15 @@ def _kernels():
 
 
 def _array(value: float | np.ndarray, size: int) -> np.ndarray:
-    """``value`` (a scalar or an array of ``size``) as a float array of shape (size,)."""
-    return np.array(_floats(value, size))
+    """``value`` (a scalar or an array of ``size``) as a new float array of shape (size,).
+
+    Raises:
+        ValueError: a shape that does not broadcast to (size,).
+    """
+    array = np.array(value, dtype=float)
+    if array.shape != (size,):
+        array = np.broadcast_to(array, (size,)).copy()
+    return array
 
 
 class _Stateful:
@@ -194,17 +199,17 @@ class PseudoDifferentiator(_Stateful):
 
     def update(self, position: float | np.ndarray) -> np.ndarray:
         """Take the angle sample θ[k] [rad] and return the velocity estimate v[k] [rad/s] (a copy)."""
-        position = np.array(_floats(position, self.size))
+        position = _array(position, self._alpha.shape[0])
         if not self._primed:
-            self._state[: self.size] = position
+            self._state[: position.shape[0]] = position
             self._primed = True
-        out = np.empty(self.size)
+        out = np.empty(position.shape[0])
         self._kernel(self._alpha, self._beta, self._state, position, out)
         return out
 
     def update_floats(self, position: list[float]) -> list[float]:
         """:meth:`update` on a list of :attr:`size` Python floats [rad], returning floats [rad/s]."""
-        return self.update(np.array(position, dtype=float)).tolist()
+        return self.update(position).tolist()
 
 
 class DisturbanceObserver(_Stateful):
@@ -261,7 +266,7 @@ class DisturbanceObserver(_Stateful):
 
     def update_floats(self, current: list[float], velocity: list[float]) -> list[float]:
         """:meth:`update` on lists of :attr:`size` Python floats, returning floats."""
-        return self.update(np.array(current, dtype=float), np.array(velocity, dtype=float)).tolist()
+        return self.update(current, velocity).tolist()
 
     @classmethod
     def for_arm(
