@@ -461,12 +461,6 @@ def _far_edge_floor(edge: float) -> Terrain:
     return Terrain([*DEFAULT_PLATES[:3], (edge - 0.3, 0.3, 0.005)])
 
 
-def _tool_payload(mass: float) -> RobotParams:
-    """The nominal robot with ``mass`` [kg] more on its last link, which the controller's model does not know."""
-    masses = RobotParams().masses
-    return RobotParams(masses=(*masses[:3], masses[3] + mass))
-
-
 def _random_plants(count: int, seed: int = 7, spread: float = 0.2) -> list[RobotParams]:
     """Plants whose four masses and four lengths are each the nominal one times U(1 − spread, 1 + spread)."""
     base, rng = RobotParams(), np.random.default_rng(seed)
@@ -505,7 +499,8 @@ ROBUSTNESS = {
     ),
     **{f"last plate's far edge at {e:.2f} m": ("goal near an edge", dict(plates=_far_edge_floor(e))) for e in
        (3.70, 3.72, 3.74, 3.76, 3.78, 3.80, 3.82, 3.84)},
-    **{f"tool payload {m} kg": ("plant", dict(plant_params=_tool_payload(m))) for m in (0.25, 0.5, 0.75, 1.0)},
+    **{f"tool payload {m} kg": ("plant", dict(plant_params=RobotParams().with_tool_payload(m)))
+       for m in (0.25, 0.5, 0.75, 1.0)},
     **{f"random plant {k}: masses, lengths x U(0.8, 1.2)": ("plant", dict(plant_params=p))
        for k, p in enumerate(_random_plants(8))},
 }  # fmt: skip

@@ -24,7 +24,7 @@ from wbc_twmm.simulation import simulate
 from wbc_twmm.terrain import flat_floor
 
 NOMINAL = load_robot()
-PAYLOAD = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 0.5))  # unknown to the model
+PAYLOAD = NOMINAL.params.with_tool_payload(0.5)  # unknown to the model
 
 
 def _observe(

@@ -118,7 +118,7 @@ def test_an_unmodelled_tool_payload_arrives_without_drive_integrals(shared_runs)
     """0.5 kg at the tool that the model does not know: without an integral of the drive error (and without the
     observer) the robot stops 9.5 cm short; the balance-point observer corrects the static offset, so it arrives
     within 2 cm, no later than the paper with RRC, which integrates the drive error (docs/enhanced.md, item 12)."""
-    payload = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 0.5))
+    payload = NOMINAL.params.with_tool_payload(0.5)
     _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "payload", plant_params=payload)
 
 
@@ -127,7 +127,7 @@ def test_a_tool_payload_twice_the_last_links_mass_arrives_with_rrc_set_for_it(sh
     joint 2, where the arm's inertia makes it 16) the robot fell during the drive, and the paper with RRC arrived
     at 15.33 s; with K_r set for the payload identified at switch-on it arrives at 11.7 s (docs/enhanced.md, item
     13)."""
-    payload = RobotParams(masses=(*NOMINAL.params.masses[:3], NOMINAL.params.masses[3] + 1.0))
+    payload = NOMINAL.params.with_tool_payload(1.0)
     _assert_arrives_no_later_than_the_papers_rrc(shared_runs, "payload-1kg", plant_params=payload)
 
 
@@ -193,8 +193,7 @@ def _switched_on(plant_params: RobotParams, **options) -> EnhancedController:
 def test_the_reaction_gains_follow_eq_20_for_the_payload_identified_at_switch_on():
     """K_r = 4/M_kk of the plant that carries 0.8 kg at its tool (Pinocchio's crba of that plant's own model), on
     the joints eq 20 does not cap; the cap scaled by the same ratio; the model's gains on the nominal plant."""
-    masses = NOMINAL.params.masses
-    plant = RobotParams(masses=(*masses[:3], masses[3] + 0.8))
+    plant = NOMINAL.params.with_tool_payload(0.8)
     controller = _switched_on(plant)
     assert controller.payload.mass == pytest.approx(0.8, rel=1e-3)  # the switch-on pose is not exactly at rest
     pose = np.array([0.0, *NOMINAL.params.nominal_arm_pose])
@@ -211,8 +210,7 @@ def test_the_reaction_gains_follow_eq_20_for_the_payload_identified_at_switch_on
 
 
 def test_the_run_log_records_the_payload_and_the_reaction_gains_in_use():
-    masses = NOMINAL.params.masses
-    log = rough_floor(design="enhanced", plant_params=RobotParams(masses=(*masses[:3], masses[3] + 0.8)), duration=0.01)
+    log = rough_floor(design="enhanced", plant_params=NOMINAL.params.with_tool_payload(0.8), duration=0.01)
     identified = log.metadata["identified"]
     assert identified["payload_mass"] == pytest.approx(0.8, rel=1e-3)
     assert identified["reaction_gains"][1] < log.metadata["gains"]["kr"][1]
@@ -220,8 +218,7 @@ def test_the_run_log_records_the_payload_and_the_reaction_gains_in_use():
 
 
 def test_a_lighter_arm_than_the_model_keeps_the_models_reaction_gains():
-    masses = NOMINAL.params.masses
-    controller = _switched_on(RobotParams(masses=(*masses[:3], masses[3] - 0.2)))
+    controller = _switched_on(NOMINAL.params.with_tool_payload(-0.2))
     assert controller.payload.mass == pytest.approx(-0.2, rel=1e-2)
     np.testing.assert_array_equal(controller.identified()["reaction_gains"], enhanced_gains(NOMINAL).kr)
 
@@ -229,8 +226,7 @@ def test_a_lighter_arm_than_the_model_keeps_the_models_reaction_gains():
 def test_the_certificate_calls_a_heavier_payload_stable_only_with_the_gains_set_for_it():
     """1.25 kg at the tool: eq 20 on the model's inertia leaves the standing loop unstable, on the identified one
     it is stable (docs/enhanced.md, item 13)."""
-    masses = NOMINAL.params.masses
-    plant = load_robot(RobotParams(masses=(*masses[:3], masses[3] + 1.25)))
+    plant = load_robot(NOMINAL.params.with_tool_payload(1.25))
     for identify, stable in ((False, False), (True, True)):
         make = lambda _, i=identify: EnhancedController(NOMINAL, identify_payload=i)  # noqa: E731
         certificate = closed_loop_eigenvalues(make, plant)

@@ -33,11 +33,20 @@ def test_defaults_are_table_vii():
         (lambda: ArmActuatorParams(rotor_inertia=0.05, stiffness=0.0, damping=0.1), "stiffness"),
         (lambda: ArmActuatorParams(rotor_inertia=0.05, stiffness=-3.0, damping=0.1), "stiffness"),
         (lambda: ArmActuatorParams(rotor_inertia=math.nan, stiffness=3.0, damping=0.1), "rotor_inertia"),
+        (lambda: RobotParams().with_tool_payload(math.inf), "with_tool_payload.mass"),
+        (lambda: RobotParams().with_tool_payload(-0.5), "masses[3]"),
     ],
 )
 def test_bad_parameters_name_the_field(make, field):
     with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
         make()
+
+
+def test_a_tool_payload_is_added_to_the_last_link_only():
+    params = heavier().with_tool_payload(0.25)
+    assert params.masses == (14.0, 1.16, 0.94, 0.85) and params.lengths == heavier().lengths
+    with pytest.raises(TypeError, match="with_tool_payload.mass"):
+        RobotParams().with_tool_payload(True)
 
 
 def test_repository_urdf_is_generated_from_defaults():

@@ -15,8 +15,7 @@ ARM_V = NOMINAL.v_arm
 
 def _with_tool_payload(mass: float):
     """Our robot with ``mass`` [kg] more at the last link's tip (the tool frame), built from its URDF."""
-    masses = NOMINAL.params.masses
-    return load_robot(RobotParams(masses=(*masses[:3], masses[3] + mass)))
+    return load_robot(NOMINAL.params.with_tool_payload(mass))
 
 
 def _pose(angles) -> np.ndarray:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 ARM_JOINTS = ("arm1", "arm2", "arm3")
 """Names of the three actuated, flexible arm joints."""
@@ -229,6 +229,18 @@ class RobotParams:
     def upper_mass(self) -> float:
         """m0 + M1, the mass carried by the passive joint [kg]."""
         return sum(self.masses)
+
+    def with_tool_payload(self, mass: float) -> RobotParams:
+        """These parameters with ``mass`` [kg] more at the last link's tip (the tool frame): a carried payload.
+
+        Raises:
+            TypeError: ``mass`` is not a number.
+            ValueError: ``mass`` is not finite, or leaves the last link's mass not positive (``masses[3]``).
+        """
+        _require_number("RobotParams.with_tool_payload", "mass", mass)
+        if not math.isfinite(mass):
+            raise ValueError(f"RobotParams.with_tool_payload.mass must be finite, got {mass!r}")
+        return replace(self, masses=(*self.masses[:3], self.masses[3] + mass))
 
     def as_dict(self) -> dict:
         """Plain nested dict (JSON-ready) of every field."""
