@@ -145,6 +145,11 @@ def enhanced_loop(robot: TwmmRobot, gains: Gains | None = None, rrc: bool = True
     )
 
 
+def _link_inertia(robot: TwmmRobot) -> np.ndarray:
+    """M_a of eq 20 per arm joint: the link-side inertia M_kk at the nominal pose [kg·m²]."""
+    return robot.mass_matrix_diagonal(np.array([0.0, *robot.params.nominal_arm_pose]))[1:]
+
+
 def enhanced_gains(robot: TwmmRobot) -> Gains:
     """The gains of the enhanced design: :func:`~wbc_twmm.gains.designed` with four changes.
 
@@ -158,9 +163,7 @@ def enhanced_gains(robot: TwmmRobot) -> Gains:
       leaves the robot behind its command, an integral stores that lag and releases it as an overshoot at the end
       of the drive; the static offset they corrected is the balance-point observer's (``balance_point``).
     """
-    pose = np.array([0.0, *robot.params.nominal_arm_pose])
-    inertia = robot.mass_matrix_diagonal(pose)[1:]
-    kr = tuple(float(min(4.0 / m, REACTION_GAIN_CAP)) for m in inertia)
+    kr = tuple(float(min(4.0 / m, REACTION_GAIN_CAP)) for m in _link_inertia(robot))
     return replace(
         designed(robot),
         kvd_hf=BODY_DAMPING_HF,
@@ -323,10 +326,13 @@ class EnhancedController(NotCopyable):
         self._calibration = np.zeros(3)
         self._started = False
         self.identify_payload = bool(identify_payload)
-        if self.identify_payload and not model.existFrame(PAYLOAD_FRAME):
-            raise ValueError(f"identify_payload: the model has no frame {PAYLOAD_FRAME!r} to carry the payload")
-        self._nominal_q = robot.configuration(nominal)
-        self._link_inertia = robot.mass_matrix_diagonal(nominal)[1:]  # M_kk of the arm joints [kg·m²]
+        if self.identify_payload:
+            if not model.existFrame(PAYLOAD_FRAME):
+                raise ValueError(f"identify_payload: the model has no frame {PAYLOAD_FRAME!r} to carry the payload")
+            self._link_inertia = _link_inertia(robot)
+            self._inertia_per_payload_kg = point_mass_inertia(
+                model, self._nle_data, robot.configuration(nominal), 1.0, robot.v_arm, PAYLOAD_FRAME
+            )  # [kg·m²/kg] on the arm joints' M_kk at the nominal pose
         self.payload: PayloadEstimate | None = None
         self.last: ControllerState | None = None
         if lqg is True:
@@ -509,8 +515,7 @@ class EnhancedController(NotCopyable):
         q = self._q.copy()  # the motor-side pose :meth:`_rigid_torque` left, the links where the springs hold them
         q[self._q_arm] = np.asarray(m.motor_angles, dtype=float) - held / self._stiffness
         self.payload = identify_point_payload(model, data, q, held, self.robot.v_arm, PAYLOAD_FRAME)
-        mass = max(self.payload.mass, 0.0)
-        added = point_mass_inertia(model, data, self._nominal_q, mass, self.robot.v_arm, PAYLOAD_FRAME)
+        added = max(self.payload.mass, 0.0) * self._inertia_per_payload_kg
         self._rrc_task.set_reaction_gain(np.asarray(self.gains.kr) * self._link_inertia / (self._link_inertia + added))
 
     def identified(self) -> dict:

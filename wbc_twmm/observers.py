@@ -199,11 +199,12 @@ class PseudoDifferentiator(_Stateful):
 
     def update(self, position: float | np.ndarray) -> np.ndarray:
         """Take the angle sample θ[k] [rad] and return the velocity estimate v[k] [rad/s] (a copy)."""
-        position = _array(position, self._alpha.shape[0])
+        n = self.size
+        position = _array(position, n)
         if not self._primed:
-            self._state[: position.shape[0]] = position
+            self._state[:n] = position
             self._primed = True
-        out = np.empty(position.shape[0])
+        out = np.empty(n)
         self._kernel(self._alpha, self._beta, self._state, position, out)
         return out
 
